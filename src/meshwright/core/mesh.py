@@ -170,13 +170,13 @@ class Mesh:
         import open3d as o3d
 
         tm = o3d.geometry.TriangleMesh(
-            o3d.utility.Vector3dVector(np.ascontiguousarray(self.vertices)),
-            o3d.utility.Vector3iVector(np.ascontiguousarray(self.faces, dtype=np.int32)),
+            o3d.utility.Vector3dVector(np.array(self.vertices)),
+            o3d.utility.Vector3iVector(np.array(self.faces, dtype=np.int32)),
         )
         if self.vertex_colors is not None:
-            tm.vertex_colors = o3d.utility.Vector3dVector(self.vertex_colors / 255.0)
+            tm.vertex_colors = o3d.utility.Vector3dVector(np.array(self.vertex_colors) / 255.0)
         if self.vertex_normals is not None:
-            tm.vertex_normals = o3d.utility.Vector3dVector(np.ascontiguousarray(self.vertex_normals))
+            tm.vertex_normals = o3d.utility.Vector3dVector(np.array(self.vertex_normals))
         return tm
 
     @classmethod

@@ -61,7 +61,7 @@ class RigidTransform:
         norm = np.linalg.norm(q)
         if abs(norm - 1.0) > 1e-3:
             raise ValidationError(f"`quaternion` must have unit norm, got |q| = {norm:.6f}")
-        return cls(Rotation.from_quat(q / norm).as_matrix(), t)
+        return cls(Rotation.from_quat(np.array(q) / norm).as_matrix(), t)
 
     @classmethod
     def from_euler(
@@ -74,7 +74,7 @@ class RigidTransform:
     def from_rotvec(cls, rotvec: Any, t: Any = (0.0, 0.0, 0.0)) -> RigidTransform:
         """Build from an axis-angle vector (radians) and translation."""
         rv = check_array(rotvec, "rotvec", shape=(3,), dtype=np.float64)
-        return cls(Rotation.from_rotvec(rv).as_matrix(), t)
+        return cls(Rotation.from_rotvec(np.array(rv)).as_matrix(), t)
 
     def as_matrix(self) -> np.ndarray:
         """(4, 4) float64 homogeneous matrix."""
@@ -85,12 +85,12 @@ class RigidTransform:
 
     def as_quaternion(self) -> np.ndarray:
         """(4,) unit quaternion ``(qx, qy, qz, qw)`` with ``qw >= 0``."""
-        q = Rotation.from_matrix(self.R).as_quat()
+        q = Rotation.from_matrix(np.array(self.R)).as_quat()
         return q if q[3] >= 0 else -q
 
     def as_rotvec(self) -> np.ndarray:
         """(3,) axis-angle vector in radians."""
-        return Rotation.from_matrix(self.R).as_rotvec()
+        return Rotation.from_matrix(np.array(self.R)).as_rotvec()
 
     def apply(self, points: Any) -> np.ndarray:
         """Transform (n, 3) points; returns a new (n, 3) float64 array."""

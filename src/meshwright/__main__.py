@@ -1,0 +1,5 @@
+"""``python -m meshwright`` runs the command line."""
+
+from meshwright.cli.app import main
+
+main()
