@@ -95,13 +95,24 @@ def render_command(
     ] = "iso",
     width: Annotated[int, typer.Option(min=16, max=8192, help="Image width in pixels.")] = 800,
     height: Annotated[int, typer.Option(min=16, max=8192, help="Image height in pixels.")] = 600,
+    up: Annotated[
+        str, typer.Option(help="World axis shown upwards: +z (default), +y (e.g. the bunny), -y.")
+    ] = "+z",
+    color_by: Annotated[
+        str,
+        typer.Option(
+            help="auto, texture, vertex, grey, height, or the name of a scalar attribute."
+        ),
+    ] = "auto",
 ) -> None:
     """Render a shaded picture of a mesh or point cloud, headless (no display needed)."""
     from meshwright.io import load
     from meshwright.report.render import parse_view, render_to_png
 
     obj = load(src)
-    render_to_png(obj, out, view=parse_view(view), width=width, height=height)
+    render_to_png(
+        obj, out, view=parse_view(view), width=width, height=height, up=up, color_by=color_by
+    )
     info(f"wrote {out}")
 
 

@@ -1,0 +1,1 @@
+"""pipelines: config -> run -> output folder with artifacts, metrics.json and report.html."""
