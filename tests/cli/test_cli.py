@@ -18,7 +18,10 @@ from meshwright.io import load, save
 def run_cli(*args: str | Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "meshwright", *map(str, args)],
-        capture_output=True, text=True, timeout=300, check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
     )
 
 
@@ -36,7 +39,10 @@ def test_help_documents_units() -> None:
 @pytest.mark.parametrize(
     ("name", "content"),
     [
-        ("corrupt.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 10\nproperty float x\n"),
+        (
+            "corrupt.ply",
+            b"ply\nformat binary_little_endian 1.0\nelement vertex 10\nproperty float x\n",
+        ),
         ("garbage.pcd", b"\x00\x01\x02 not a pcd"),
         ("empty.obj", b""),
     ],

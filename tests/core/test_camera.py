@@ -15,7 +15,11 @@ from meshwright.core import Camera, CollinearityCamera, ValidationError
 def make_camera(seed: int = 0, *, strong: bool = False) -> Camera:
     rng = np.random.default_rng(seed)
     R = Rotation.from_rotvec(rng.normal(size=3) * 0.5).as_matrix()
-    dist = [-0.28, 0.09, 0.0012, -0.0008, -0.012] if not strong else [-0.45, 0.25, 0.003, -0.002, -0.08]
+    dist = (
+        [-0.28, 0.09, 0.0012, -0.0008, -0.012]
+        if not strong
+        else [-0.45, 0.25, 0.003, -0.002, -0.08]
+    )
     K = [[612.3, 0.0, 323.7], [0.0, 609.8, 238.1], [0.0, 0.0, 1.0]]
     return Camera(640, 480, K, dist, R, rng.normal(size=3), name=f"cam{seed}")
 
@@ -62,7 +66,12 @@ def test_undistort_matches_opencv_iterative() -> None:
     cam = make_camera(2)
     uv = np.random.default_rng(0).uniform([0, 0], [639, 479], size=(500, 2))
     ref = cv2.undistortPoints(
-        uv[:, None], cam.K, cam.dist, None, None, cam.K,
+        uv[:, None],
+        cam.K,
+        cam.dist,
+        None,
+        None,
+        cam.K,
         (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-14),
     )[:, 0]
     assert np.abs(cam.undistort_points(uv) - ref).max() < 1e-4
@@ -154,8 +163,12 @@ def test_invalid_camera_raises(kwargs, match) -> None:
 
 
 @given(
-    st.floats(-0.5, 0.2), st.floats(-0.1, 0.3), st.floats(-0.005, 0.005), st.floats(-0.005, 0.005),
-    st.floats(0.5, 639.5), st.floats(0.5, 479.5),
+    st.floats(-0.5, 0.2),
+    st.floats(-0.1, 0.3),
+    st.floats(-0.005, 0.005),
+    st.floats(-0.005, 0.005),
+    st.floats(0.5, 639.5),
+    st.floats(0.5, 479.5),
 )
 def test_distortion_inverse_property(k1, k2, p1, p2, u, v) -> None:
     cam = Camera(640, 480, [[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]], [k1, k2, p1, p2, 0.0])

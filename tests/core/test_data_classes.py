@@ -33,8 +33,14 @@ def test_pointcloud_fixes_dtypes_and_is_frozen() -> None:
         ({"points": [[0, 0, np.nan]]}, "non-finite"),
         ({"points": np.zeros((2, 3)), "colors": np.full((2, 3), 300)}, r"\[0, 255\]"),
         ({"points": np.zeros((2, 3)), "normals": np.zeros((3, 3))}, "normals"),
-        ({"points": np.zeros((2, 3)), "attributes": {"covariance": np.zeros((2, 3))}}, "covariance"),
-        ({"points": np.zeros((2, 3)), "attributes": {"timestamp": np.zeros(5)}}, "first dimension 2"),
+        (
+            {"points": np.zeros((2, 3)), "attributes": {"covariance": np.zeros((2, 3))}},
+            "covariance",
+        ),
+        (
+            {"points": np.zeros((2, 3)), "attributes": {"timestamp": np.zeros(5)}},
+            "first dimension 2",
+        ),
     ],
 )
 def test_pointcloud_validation(kwargs, match) -> None:
@@ -49,7 +55,11 @@ def test_pointcloud_4d_and_covariance_attributes_follow_transforms() -> None:
     pc = PointCloud(
         rng.normal(size=(n, 3)),
         normals=np.tile([0.0, 0.0, 1.0], (n, 1)),
-        attributes={"covariance": cov, "timestamp": np.arange(n) * 0.04, "track_id": np.arange(n) % 5},
+        attributes={
+            "covariance": cov,
+            "timestamp": np.arange(n) * 0.04,
+            "track_id": np.arange(n) % 5,
+        },
     )
     T = SimilarityTransform(2.0, RigidTransform.from_euler("xyz", [0.3, -0.2, 1.0]).R, [1, 2, 3])
     moved = pc.transformed(T)
@@ -76,8 +86,11 @@ def test_pointcloud_concatenate_and_empty() -> None:
 def test_pointcloud_open3d_roundtrip() -> None:
     pytest.importorskip("open3d", reason="open3d needs the system library libusb-1.0-0")
     rng = np.random.default_rng(1)
-    pc = PointCloud(rng.normal(size=(100, 3)), colors=rng.integers(0, 256, (100, 3)),
-                    normals=rng.normal(size=(100, 3)))
+    pc = PointCloud(
+        rng.normal(size=(100, 3)),
+        colors=rng.integers(0, 256, (100, 3)),
+        normals=rng.normal(size=(100, 3)),
+    )
     back = PointCloud.from_open3d(pc.to_open3d())
     assert np.array_equal(back.points, pc.points)
     assert np.array_equal(back.colors, pc.colors)
@@ -85,8 +98,22 @@ def test_pointcloud_open3d_roundtrip() -> None:
 
 def cube_mesh() -> Mesh:
     v = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
-    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    f = np.array(
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ]
+    )
     return Mesh(v, f)
 
 

@@ -18,7 +18,10 @@ def test_demo_cli_writes_report_metrics_and_renders(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     res = subprocess.run(
         [sys.executable, "-m", "meshwright", "--quiet", "demo", "--out", str(out), "--frames", "2"],
-        capture_output=True, text=True, timeout=600, check=False,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
     )
     assert res.returncode == 0, res.stderr
     assert (out / "report.html").is_file() and (out / "metrics.json").is_file()

@@ -61,7 +61,7 @@ def undistort_normalized(
     target = np.asarray(xy_distorted, dtype=np.float64)
     xy = target.copy()
     if not np.any(dist):
-        return xy, np.isfinite(xy).all(axis=1)
+        return xy, np.asarray(np.isfinite(xy).all(axis=1))
     for _ in range(max_iter):
         x, y = xy[:, 0], xy[:, 1]
         r2 = x * x + y * y
@@ -118,13 +118,19 @@ class Camera:
         for attr in ("width", "height"):
             value = getattr(self, attr)
             if isinstance(value, bool) or not float(value).is_integer() or int(value) <= 0:
-                raise ValidationError(f"`{attr}` must be a positive integer (pixels), got {value!r}")
+                raise ValidationError(
+                    f"`{attr}` must be a positive integer (pixels), got {value!r}"
+                )
             object.__setattr__(self, attr, int(value))
         K = check_array(self.K, "K", shape=(3, 3), dtype=np.float64)
         if K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise ValidationError(f"`K` focal lengths must be > 0 px, got fx={K[0, 0]}, fy={K[1, 1]}")
+            raise ValidationError(
+                f"`K` focal lengths must be > 0 px, got fx={K[0, 0]}, fy={K[1, 1]}"
+            )
         if not np.allclose(K[1, 0], 0) or not np.allclose(K[2], [0, 0, 1]):
-            raise ValidationError(f"`K` must be upper triangular with last row (0, 0, 1), got {K.tolist()}")
+            raise ValidationError(
+                f"`K` must be upper triangular with last row (0, 0, 1), got {K.tolist()}"
+            )
         object.__setattr__(self, "K", K)
         d = np.asarray(self.dist, dtype=np.float64).ravel()
         if d.size < 5:
@@ -136,7 +142,9 @@ class Camera:
             )
         object.__setattr__(self, "dist", check_array(d[:5], "dist", shape=(5,), dtype=np.float64))
         object.__setattr__(self, "R", check_rotation(self.R, "R"))
-        object.__setattr__(self, "t", check_array(np.ravel(self.t), "t", shape=(3,), dtype=np.float64))
+        object.__setattr__(
+            self, "t", check_array(np.ravel(self.t), "t", shape=(3,), dtype=np.float64)
+        )
         object.__setattr__(self, "name", str(self.name))
 
     # -- intrinsics ---------------------------------------------------------------------------
@@ -240,8 +248,12 @@ class Camera:
     def backproject(self, pixels: Any, depth: Any) -> np.ndarray:
         """(n, 2) pixels and (n,) depths (camera z, world unit) to (n, 3) world points."""
         xy = self.pixels_to_normalized(pixels)
-        z = check_array(np.broadcast_to(np.asarray(depth, dtype=np.float64), (xy.shape[0],)),
-                        "depth", shape=(xy.shape[0],), dtype=np.float64)
+        z = check_array(
+            np.broadcast_to(np.asarray(depth, dtype=np.float64), (xy.shape[0],)),
+            "depth",
+            shape=(xy.shape[0],),
+            dtype=np.float64,
+        )
         pc = np.column_stack([xy * z[:, None], z])
         return (pc - self.t) @ self.R
 
@@ -258,8 +270,10 @@ class Camera:
         uv = np.asarray(pixels, dtype=np.float64)
         with np.errstate(invalid="ignore"):
             return (
-                (uv[:, 0] >= -0.5) & (uv[:, 0] < self.width - 0.5)
-                & (uv[:, 1] >= -0.5) & (uv[:, 1] < self.height - 0.5)
+                (uv[:, 0] >= -0.5)
+                & (uv[:, 0] < self.width - 0.5)
+                & (uv[:, 1] >= -0.5)
+                & (uv[:, 1] < self.height - 0.5)
             )
 
     # -- conversions --------------------------------------------------------------------------
@@ -299,8 +313,13 @@ class Camera:
                     raise ValidationError(f"unknown distortion coefficients {sorted(unknown)}")
                 dist = [float(dist.get(k, 0.0)) for k in DISTORTION_NAMES]
             return cls(
-                width=d["width"], height=d["height"], K=d["K"], dist=dist,
-                R=d.get("R", np.eye(3)), t=d.get("t", np.zeros(3)), name=d.get("name", ""),
+                width=d["width"],
+                height=d["height"],
+                K=d["K"],
+                dist=dist,
+                R=d.get("R", np.eye(3)),
+                t=d.get("t", np.zeros(3)),
+                name=d.get("name", ""),
             )
         except KeyError as exc:
             raise ValidationError(f"camera entry is missing the field {exc}") from None
@@ -309,6 +328,7 @@ class Camera:
 
     def __repr__(self) -> str:
         return (
-            f"Camera({self.name!r}, {self.width}x{self.height}, fx={self.fx:.3f}, fy={self.fy:.3f}, "
-            f"cx={self.cx:.3f}, cy={self.cy:.3f}, centre={np.round(self.center, 4).tolist()})"
+            f"Camera({self.name!r}, {self.width}x{self.height}, "
+            f"fx={self.fx:.3f}, fy={self.fy:.3f}, cx={self.cx:.3f}, cy={self.cy:.3f}, "
+            f"centre={np.round(self.center, 4).tolist()})"
         )

@@ -2,8 +2,9 @@
 
 Seed 000, equation (*)::
 
-    x' = x_p - c (r11 (X-X0) + r21 (Y-Y0) + r31 (Z-Z0)) / (r13 (X-X0) + r23 (Y-Y0) + r33 (Z-Z0)) + dx'
-    y' = y_p - c (r12 (X-X0) + r22 (Y-Y0) + r32 (Z-Z0)) / (r13 (X-X0) + r23 (Y-Y0) + r33 (Z-Z0)) + dy'
+    x' = x_p - c (r11 (X-X0) + r21 (Y-Y0) + r31 (Z-Z0)) / N + dx'
+    y' = y_p - c (r12 (X-X0) + r22 (Y-Y0) + r32 (Z-Z0)) / N + dy'
+    N  = r13 (X-X0) + r23 (Y-Y0) + r33 (Z-Z0)
 
 so with ``p = R^T (X - X0)`` the reduced coordinates are ``x̄ = -c p_x / p_z``,
 ``ȳ = -c p_y / p_z``. ``R`` maps camera axes to world axes; the camera frame is the
@@ -67,12 +68,24 @@ class CollinearityCamera:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        s(self, "projection_centre", check_array(self.projection_centre, "projection_centre", shape=(3,), dtype=np.float64))
+        s(
+            self,
+            "projection_centre",
+            check_array(self.projection_centre, "projection_centre", shape=(3,), dtype=np.float64),
+        )
         s(self, "rotation", check_rotation(self.rotation, "rotation"))
         s(self, "principal_distance", check_positive(self.principal_distance, "principal_distance"))
-        s(self, "principal_point", check_array(self.principal_point, "principal_point", shape=(2,), dtype=np.float64))
+        s(
+            self,
+            "principal_point",
+            check_array(self.principal_point, "principal_point", shape=(2,), dtype=np.float64),
+        )
         s(self, "radial", check_array(self.radial, "radial", shape=(3,), dtype=np.float64))
-        s(self, "decentering", check_array(self.decentering, "decentering", shape=(2,), dtype=np.float64))
+        s(
+            self,
+            "decentering",
+            check_array(self.decentering, "decentering", shape=(2,), dtype=np.float64),
+        )
         px = np.broadcast_to(np.asarray(self.pixel_size, dtype=np.float64), (2,))
         s(self, "pixel_size", check_array(px, "pixel_size", shape=(2,), dtype=np.float64))
         if np.any(self.pixel_size <= 0):

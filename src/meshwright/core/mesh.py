@@ -63,9 +63,17 @@ class Mesh:
         set_(self, "vertices", v)
         set_(self, "faces", f)
         if self.vertex_colors is not None:
-            set_(self, "vertex_colors", check_array(self.vertex_colors, "vertex_colors", shape=(n, 3), dtype=np.uint8))
+            set_(
+                self,
+                "vertex_colors",
+                check_array(self.vertex_colors, "vertex_colors", shape=(n, 3), dtype=np.uint8),
+            )
         if self.vertex_normals is not None:
-            set_(self, "vertex_normals", check_array(self.vertex_normals, "vertex_normals", shape=(n, 3), dtype=np.float64))
+            set_(
+                self,
+                "vertex_normals",
+                check_array(self.vertex_normals, "vertex_normals", shape=(n, 3), dtype=np.float64),
+            )
         if self.uvs is not None:
             set_(self, "uvs", check_array(self.uvs, "uvs", shape=(m, 3, 2), dtype=np.float64))
         if self.texture is not None:
@@ -74,8 +82,10 @@ class Mesh:
             tex = np.asarray(self.texture)
             if tex.ndim == 2:
                 tex = np.repeat(tex[:, :, None], 3, axis=2)
-            set_(self, "texture", check_array(tex, "texture", shape=(None, None, 3), dtype=np.uint8))
-            if min(self.texture.shape[:2]) == 0:  # type: ignore[union-attr]
+            set_(
+                self, "texture", check_array(tex, "texture", shape=(None, None, 3), dtype=np.uint8)
+            )
+            if min(self.texture.shape[:2]) == 0:
                 raise ValidationError("`texture` must not be empty")
         set_(self, "vertex_attributes", check_attributes(self.vertex_attributes, n, "vertex"))
         set_(self, "face_attributes", check_attributes(self.face_attributes, m, "face"))
@@ -139,8 +149,11 @@ class Mesh:
     def to_pointcloud(self) -> PointCloud:
         """The vertices as a point cloud (colours and normals kept)."""
         return PointCloud(
-            self.vertices, self.vertex_colors, self.vertex_normals,
-            dict(self.vertex_attributes), self.unit,
+            self.vertices,
+            self.vertex_colors,
+            self.vertex_normals,
+            dict(self.vertex_attributes),
+            self.unit,
         )
 
     def to_trimesh(self) -> trimesh.Trimesh:
@@ -163,7 +176,9 @@ class Mesh:
         visual = getattr(tm, "visual", None)
         if visual is not None and getattr(visual, "kind", None) == "vertex":
             colors = np.asarray(visual.vertex_colors)[:, :3]
-        return cls(np.asarray(tm.vertices, dtype=np.float64), np.asarray(tm.faces), colors, unit=unit)
+        return cls(
+            np.asarray(tm.vertices, dtype=np.float64), np.asarray(tm.faces), colors, unit=unit
+        )
 
     def to_open3d(self) -> open3d.geometry.TriangleMesh:
         """Convert to ``open3d.geometry.TriangleMesh``."""
@@ -189,14 +204,23 @@ class Mesh:
         )
         normals = np.asarray(tm.vertex_normals).copy() if tm.has_vertex_normals() else None
         return cls(
-            np.asarray(tm.vertices).copy(), np.asarray(tm.triangles).astype(np.int64),
-            colors, normals, unit=unit,
+            np.asarray(tm.vertices).copy(),
+            np.asarray(tm.triangles).astype(np.int64),
+            colors,
+            normals,
+            unit=unit,
         )
 
     def __repr__(self) -> str:
         extras = [
-            n for n, v in (("vertex_colors", self.vertex_colors), ("vertex_normals", self.vertex_normals),
-                           ("uvs", self.uvs), ("texture", self.texture)) if v is not None
+            n
+            for n, v in (
+                ("vertex_colors", self.vertex_colors),
+                ("vertex_normals", self.vertex_normals),
+                ("uvs", self.uvs),
+                ("texture", self.texture),
+            )
+            if v is not None
         ]
         unit = f", unit={self.unit!r}" if self.unit else ""
         return f"Mesh(n_vertices={self.n_vertices}, n_faces={self.n_faces}{unit}, fields={extras})"

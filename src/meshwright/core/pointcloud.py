@@ -122,7 +122,9 @@ class PointCloud:
         """Return the points picked by a boolean mask (n,) or an integer index array."""
         idx = np.asarray(index)
         if idx.dtype == bool and idx.shape != (len(self),):
-            raise ValidationError(f"boolean `index` must have shape ({len(self)},), got {idx.shape}")
+            raise ValidationError(
+                f"boolean `index` must have shape ({len(self)},), got {idx.shape}"
+            )
         if idx.dtype != bool and not np.issubdtype(idx.dtype, np.integer):
             raise ValidationError("`index` must be a boolean mask or integer indices")
         return PointCloud(
@@ -152,14 +154,16 @@ class PointCloud:
             raise ValidationError("`clouds` must hold at least one point cloud")
         units = {c.unit for c in clouds}
         if len(units) > 1:
-            raise ValidationError(f"cannot concatenate clouds in different units: {sorted(map(str, units))}")
+            raise ValidationError(
+                f"cannot concatenate clouds in different units: {sorted(map(str, units))}"
+            )
         colors = (
-            np.concatenate([c.colors for c in clouds])  # type: ignore[misc]
+            np.concatenate([c.colors for c in clouds])
             if all(c.colors is not None for c in clouds)
             else None
         )
         normals = (
-            np.concatenate([c.normals for c in clouds])  # type: ignore[misc]
+            np.concatenate([c.normals for c in clouds])
             if all(c.normals is not None for c in clouds)
             else None
         )
@@ -192,7 +196,9 @@ class PointCloud:
         return cls(np.asarray(pc.points).copy(), colors, normals, unit=unit)
 
     def __repr__(self) -> str:
-        extras = [n for n, v in (("colors", self.colors), ("normals", self.normals)) if v is not None]
+        extras = [
+            n for n, v in (("colors", self.colors), ("normals", self.normals)) if v is not None
+        ]
         extras += list(self.attributes)
         unit = f", unit={self.unit!r}" if self.unit else ""
         return f"PointCloud(n={len(self)}{unit}, fields={extras})"

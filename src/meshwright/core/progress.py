@@ -36,9 +36,7 @@ def console() -> Console:
     return Console(stderr=True, quiet=is_quiet())
 
 
-def track(
-    iterable: Iterable[T], description: str, *, total: int | None = None
-) -> Iterator[T]:
+def track(iterable: Iterable[T], description: str, *, total: int | None = None) -> Iterator[T]:
     """Iterate over ``iterable`` with a progress bar labelled ``description``.
 
     The bar is shown only when not quiet and stderr is a terminal; otherwise this is a plain

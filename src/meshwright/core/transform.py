@@ -168,8 +168,10 @@ class SimilarityTransform:
 
     def compose(self, other: SimilarityTransform | RigidTransform) -> SimilarityTransform:
         """``self ∘ other``: apply ``other`` first."""
-        o = other if isinstance(other, SimilarityTransform) else SimilarityTransform(
-            1.0, other.R, other.t
+        o = (
+            other
+            if isinstance(other, SimilarityTransform)
+            else SimilarityTransform(1.0, other.R, other.t)
         )
         return SimilarityTransform(self.s * o.s, self.R @ o.R, self.s * (self.R @ o.t) + self.t)
 

@@ -48,7 +48,7 @@ def _entry(path: str | os.PathLike[str]) -> tuple[str, tuple[str, str | None, st
 
 
 def _function(module: str, name: str) -> Callable[..., Any]:
-    return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
+    return getattr(importlib.import_module(module), name)
 
 
 def load(path: str | os.PathLike[str], **options: Any) -> Any:

@@ -56,16 +56,17 @@ class DemoResult:
 
 
 def _mm(stats: dict[str, float]) -> dict[str, object]:
-    return {
-        k: (int(v) if k == "count" else quantity(1000.0 * v, "mm")) for k, v in stats.items()
-    }
+    return {k: (int(v) if k == "count" else quantity(1000.0 * v, "mm")) for k, v in stats.items()}
 
 
 def run_demo(config: DemoConfig, out_dir: str | Path) -> DemoResult:
     """Run the demo into ``out_dir`` (created; files of an earlier run are replaced)."""
     out = Path(out_dir)
     with open_run(
-        out, pipeline="demo", config=config, command=sys.argv,
+        out,
+        pipeline="demo",
+        config=config,
+        command=sys.argv,
         title="meshwright demo: synthetic RGB-D scan of a known scene",
     ) as run:
         with status("building the ground-truth scene"):
@@ -114,7 +115,8 @@ def run_demo(config: DemoConfig, out_dir: str | Path) -> DemoResult:
                     "frames": len(seq),
                     "image": f"{config.width}x{config.height}",
                     "valid_depth_fraction": quantity(
-                        100.0 * both.sum() / max(seen.sum(), 1), "%",
+                        100.0 * both.sum() / max(seen.sum(), 1),
+                        "%",
                         note="of the pixels that see a surface",
                     ),
                     "depth_noise_measured": quantity(1000.0 * float(resid.std()), "mm"),
@@ -135,8 +137,12 @@ def run_demo(config: DemoConfig, out_dir: str | Path) -> DemoResult:
         run.render("ground truth scene (vertex colours from the albedo)", truth, "truth_iso.png")
         run.render("fused RGB-D point cloud, image colours", cloud, "cloud_iso.png", point_size=2.0)
         run.render(
-            "point cloud coloured by distance to the ground truth (0..10 mm)", cloud,
-            "cloud_error.png", color_by="error", value_range=(0.0, 0.01), colormap="turbo",
+            "point cloud coloured by distance to the ground truth (0..10 mm)",
+            cloud,
+            "cloud_error.png",
+            color_by="error",
+            value_range=(0.0, 0.01),
+            colormap="turbo",
             point_size=2.0,
         )
         run.render("mesh of frame 0 (grid triangulation)", mesh, "mesh_frame0.png")

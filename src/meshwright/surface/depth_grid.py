@@ -51,7 +51,9 @@ def depth_frame_to_mesh(
         raise TooFewPointsError("the depth frame has no 2 x 2 block of valid, continuous pixels")
     used, inverse = np.unique(tris, return_inverse=True)
     v, u = np.divmod(used, w)
-    vertices = frame.camera.backproject(np.column_stack([u, v]).astype(np.float64), z_of(depth, used))
+    vertices = frame.camera.backproject(
+        np.column_stack([u, v]).astype(np.float64), z_of(depth, used)
+    )
     colors = None if frame.color is None else frame.color.reshape(-1, 3)[used]
     return Mesh(
         vertices,
