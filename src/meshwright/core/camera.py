@@ -25,6 +25,7 @@ import numpy as np
 
 from meshwright.core.checks import check_array, check_rotation
 from meshwright.core.errors import ValidationError
+from meshwright.core.linalg import rows_times
 
 if TYPE_CHECKING:  # pragma: no cover
     from meshwright.core.collinearity import CollinearityCamera
@@ -199,7 +200,7 @@ class Camera:
     def world_to_camera(self, points: Any) -> np.ndarray:
         """(n, 3) world points to (n, 3) camera-frame points."""
         pts = check_array(points, "points", shape=(None, 3), dtype=np.float64)
-        return pts @ self.R.T + self.t
+        return rows_times(pts, self.R.T) + self.t
 
     def normalized_to_pixels(self, xy: np.ndarray) -> np.ndarray:
         """(n, 2) distorted normalised coordinates to (n, 2) pixels."""
@@ -255,13 +256,13 @@ class Camera:
             dtype=np.float64,
         )
         pc = np.column_stack([xy * z[:, None], z])
-        return (pc - self.t) @ self.R
+        return rows_times(pc - self.t, self.R)
 
     def rays(self, pixels: Any) -> tuple[np.ndarray, np.ndarray]:
         """World rays through (n, 2) pixels: origins (n, 3) and unit directions (n, 3)."""
         xy = self.pixels_to_normalized(pixels)
         d_cam = np.column_stack([xy, np.ones(len(xy))])
-        d = d_cam @ self.R
+        d = rows_times(d_cam, self.R)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         return np.broadcast_to(self.center, d.shape).copy(), d
 

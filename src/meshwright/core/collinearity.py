@@ -35,6 +35,7 @@ import numpy as np
 from meshwright.core.camera import Camera
 from meshwright.core.checks import check_array, check_positive, check_rotation
 from meshwright.core.errors import ValidationError
+from meshwright.core.linalg import rows_times
 
 _D = np.diag([1.0, -1.0, -1.0])
 
@@ -108,7 +109,7 @@ class CollinearityCamera:
     def project(self, points: Any) -> np.ndarray:
         """Seed 000 equation (*): (n, 3) world points to (n, 2) image coordinates (x', y')."""
         X = check_array(points, "points", shape=(None, 3), dtype=np.float64)
-        p = (X - self.projection_centre) @ self.rotation  # rows: R^T (X - X0)
+        p = rows_times(X - self.projection_centre, self.rotation)  # rows: R^T (X - X0)
         c = self.principal_distance
         with np.errstate(divide="ignore", invalid="ignore"):
             xbar = -c * p[:, 0] / p[:, 2]

@@ -12,6 +12,7 @@ import numpy as np
 
 from meshwright.core.checks import check_array
 from meshwright.core.errors import ValidationError
+from meshwright.core.linalg import rows_times
 from meshwright.core.pointcloud import PointCloud, check_attributes
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -143,7 +144,9 @@ class Mesh:
 
     def transformed(self, transform: RigidTransform | SimilarityTransform) -> Mesh:
         """Return the mesh moved by ``transform`` (normals rotate with it)."""
-        normals = None if self.vertex_normals is None else self.vertex_normals @ transform.R.T
+        normals = (
+            None if self.vertex_normals is None else rows_times(self.vertex_normals, transform.R.T)
+        )
         return self.replace(vertices=transform.apply(self.vertices), vertex_normals=normals)
 
     def to_pointcloud(self) -> PointCloud:

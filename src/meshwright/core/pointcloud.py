@@ -21,6 +21,7 @@ import numpy as np
 
 from meshwright.core.checks import check_array, frozen
 from meshwright.core.errors import ValidationError
+from meshwright.core.linalg import rows_times
 
 if TYPE_CHECKING:  # pragma: no cover
     import open3d
@@ -139,7 +140,7 @@ class PointCloud:
     def transformed(self, transform: RigidTransform | SimilarityTransform) -> PointCloud:
         """Return the cloud moved by ``transform``: points, normals and covariances follow."""
         pts = transform.apply(self.points)
-        normals = None if self.normals is None else self.normals @ transform.R.T
+        normals = None if self.normals is None else rows_times(self.normals, transform.R.T)
         attrs = dict(self.attributes)
         if "covariance" in attrs:
             s = getattr(transform, "s", 1.0)

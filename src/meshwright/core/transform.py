@@ -14,11 +14,12 @@ from scipy.spatial.transform import Rotation
 
 from meshwright.core.checks import check_array, check_positive, check_rotation
 from meshwright.core.errors import ValidationError
+from meshwright.core.linalg import rows_times
 
 
 def _apply_points(points: Any, scale: float, R: np.ndarray, t: np.ndarray) -> np.ndarray:
     pts = check_array(points, "points", shape=(None, 3), dtype=np.float64, finite=False)
-    return scale * (pts @ R.T) + t
+    return scale * rows_times(pts, R.T) + t
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ class RigidTransform:
     def apply_vectors(self, vectors: Any) -> np.ndarray:
         """Rotate (n, 3) direction vectors (normals) without translating them."""
         v = check_array(vectors, "vectors", shape=(None, 3), dtype=np.float64, finite=False)
-        return v @ self.R.T
+        return rows_times(v, self.R.T)
 
     def inverse(self) -> RigidTransform:
         return RigidTransform(self.R.T, -self.R.T @ self.t)
