@@ -13,6 +13,7 @@ from meshwright.core.errors import (
     UnsupportedFormatError,
     ValidationError,
 )
+from meshwright.core.frames import RGBDFrame, Trajectory
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.core.transform import RigidTransform, SimilarityTransform
@@ -27,9 +28,11 @@ __all__ = [
     "Mesh",
     "MeshwrightError",
     "PointCloud",
+    "RGBDFrame",
     "RigidTransform",
     "SimilarityTransform",
     "TooFewPointsError",
+    "Trajectory",
     "UnsupportedFormatError",
     "ValidationError",
     "atomic_path",
