@@ -38,6 +38,7 @@ import pygltflib
 from meshwright.core.atomic import write_bytes_atomic
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
+from meshwright.io._files import read_bytes
 from meshwright.io._images import decode_texture, encode_png
 from meshwright.io._polygons import fan_triangulate, strips_to_triangles
 
@@ -87,7 +88,7 @@ def read_glb(
             textures in use.
     """
     path = Path(path)
-    data = _read_bytes(path)
+    data = read_bytes(path)
     if data[:4] == _GLB_MAGIC:
         doc, blob = _parse_glb(data, path)
     else:
@@ -106,17 +107,6 @@ def read_glb(
             return reader.mesh(load_texture=load_texture, merge_vertices=merge_vertices)
     except ValidationError as exc:
         raise FormatError(str(exc), path=path) from None
-
-
-def _read_bytes(path: Path) -> bytes:
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise FormatError("no such file", path=path) from None
-    except IsADirectoryError:
-        raise FormatError("is a folder, not a file", path=path) from None
-    except OSError as exc:
-        raise FormatError(f"cannot read file: {exc.strerror or exc}", path=path) from None
 
 
 def _parse_glb(data: bytes, path: Path) -> tuple[dict[str, Any], bytes | None]:

@@ -37,6 +37,7 @@ import numpy as np
 from meshwright.core.atomic import atomic_write, write_bytes_atomic, write_text_atomic
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
+from meshwright.io._files import read_bytes
 from meshwright.io._images import encode_png, read_texture
 from meshwright.io._polygons import fan_triangulate
 
@@ -91,7 +92,7 @@ def read_obj(path: str | os.PathLike[str], *, load_texture: bool = True) -> Mesh
         [[0, 1, 2], [0, 2, 3]]
     """
     path = Path(path)
-    data = _read_bytes(path)
+    data = read_bytes(path)
     if b"\x00" in data:
         raise FormatError("holds binary data (NUL bytes): not a text OBJ file", path=path)
     scan = _scan(data.decode("utf-8", errors="replace"))
@@ -128,17 +129,6 @@ def read_obj(path: str | os.PathLike[str], *, load_texture: bool = True) -> Mesh
         return Mesh(vertices, faces, colors, normals, uvs, texture, unit=scan.unit, meta=meta)
     except ValidationError as exc:
         raise FormatError(str(exc), path=path) from None
-
-
-def _read_bytes(path: Path) -> bytes:
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise FormatError("no such file", path=path) from None
-    except IsADirectoryError:
-        raise FormatError("is a folder, not a file", path=path) from None
-    except OSError as exc:
-        raise FormatError(f"cannot read file: {exc.strerror or exc}", path=path) from None
 
 
 def _scan(text: str) -> _Scan:

@@ -36,6 +36,7 @@ import numpy as np
 from meshwright.core.atomic import atomic_write
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.pointcloud import PointCloud
+from meshwright.io._files import read_bytes
 
 __all__ = ["read_pcd", "write_pcd"]
 
@@ -109,7 +110,7 @@ def read_pcd(path: str | os.PathLike[str]) -> PointCloud:
         [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     """
     path = Path(path)
-    data = _read_bytes(path)
+    data = read_bytes(path)
     header, start = _parse_header(data, path)
     body = memoryview(data)[start:]
     # Damaged data may hold signalling NaNs or huge values: conversions must not warn (the
@@ -122,17 +123,6 @@ def read_pcd(path: str | os.PathLike[str]) -> PointCloud:
         else:
             columns = _read_compressed(body, header, path)
         return _build(columns, header, path)
-
-
-def _read_bytes(path: Path) -> bytes:
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise FormatError("no such file", path=path) from None
-    except IsADirectoryError:
-        raise FormatError("is a folder, not a file", path=path) from None
-    except OSError as exc:
-        raise FormatError(f"cannot read file: {exc.strerror or exc}", path=path) from None
 
 
 def _parse_header(data: bytes, path: Path) -> tuple[_Header, int]:

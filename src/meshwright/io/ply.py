@@ -54,6 +54,7 @@ from meshwright.core.atomic import atomic_write
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
+from meshwright.io._files import read_bytes
 from meshwright.io._images import read_texture
 from meshwright.io._polygons import fan_triangulate, strips_to_triangles
 
@@ -128,7 +129,7 @@ def read_ply(path: str | os.PathLike[str]) -> PointCloud | Mesh:
         PointCloud(n=3, unit='m', fields=[])
     """
     path = Path(path)
-    data = _read_bytes(path)
+    data = read_bytes(path)
     header, fmt, elements, body_start = _parse_header(data, path)
     body = data[body_start:]
     del data
@@ -141,17 +142,6 @@ def read_ply(path: str | os.PathLike[str]) -> PointCloud | Mesh:
         else:
             columns = _read_binary(body, elements, fmt, path)
         return _build(columns, elements, header, fmt, path)
-
-
-def _read_bytes(path: Path) -> bytes:
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise FormatError("no such file", path=path) from None
-    except IsADirectoryError:
-        raise FormatError("is a folder, not a file", path=path) from None
-    except OSError as exc:
-        raise FormatError(f"cannot read file: {exc.strerror or exc}", path=path) from None
 
 
 def _parse_header(

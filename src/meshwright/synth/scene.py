@@ -25,6 +25,7 @@ Presets: :func:`default_scene` (face, sphere and box on a ground disc), :func:`f
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import ClassVar
@@ -150,24 +151,28 @@ class Scene:
 
     def normals(self, points: np.ndarray, *, labels: np.ndarray | None = None) -> np.ndarray:
         """(n, 3) float64 outward unit normals of (n, 3) surface points (labels: (n,) int64)."""
-        pts = check_array(points, "points", shape=(None, 3), dtype=np.float64)
-        lab = self._labels(pts, labels)
-        out = np.zeros((len(pts), 3))
-        for i, p in enumerate(self.parts):
-            sel = lab == i
-            if sel.any():
-                out[sel] = p.normals_at(pts[sel])
-        return out
+        return self._per_part(points, labels, lambda i, p, q: p.normals_at(q))
 
     def albedo_linear(self, points: np.ndarray, *, labels: np.ndarray | None = None) -> np.ndarray:
         """(n, 3) float64 linear RGB albedo in [0, 1] of (n, 3) surface points."""
+        return self._per_part(
+            points, labels, lambda i, p, q: p.albedo(q, part_noise(self.texture_seed, i))
+        )
+
+    def _per_part(
+        self,
+        points: np.ndarray,
+        labels: np.ndarray | None,
+        fn: Callable[[int, Part, np.ndarray], np.ndarray],
+    ) -> np.ndarray:
+        """(n, 3) float64: ``fn(i, part, its points)`` evaluated on each part's points."""
         pts = check_array(points, "points", shape=(None, 3), dtype=np.float64)
         lab = self._labels(pts, labels)
         out = np.zeros((len(pts), 3))
         for i, p in enumerate(self.parts):
             sel = lab == i
             if sel.any():
-                out[sel] = p.albedo(pts[sel], part_noise(self.texture_seed, i))
+                out[sel] = fn(i, p, pts[sel])
         return out
 
     def albedo(self, points: np.ndarray, *, labels: np.ndarray | None = None) -> np.ndarray:
