@@ -31,7 +31,8 @@ def test_demo_cli_writes_report_metrics_and_renders(tmp_path: Path) -> None:
     assert len(non_blank) >= 3
     html = (out / "report.html").read_text()
     for png in ("truth_iso.png", "cloud_error.png"):
-        assert png in html
+        assert f'src="{png}"' in html
+    assert "is missing" not in html and "run failed" not in html
     config = json.loads((out / "config.json").read_text())
     assert config["config"]["n_frames"] == 2
 

@@ -133,3 +133,20 @@ def test_read_run_config_errors(tmp_path: Path) -> None:
     (tmp_path / "config.json").write_text(json.dumps({"pipeline": "p"}))
     with pytest.raises(FormatError, match="not a meshwright run config"):
         read_run_config(tmp_path)
+
+
+def test_relative_out_dir_links_images_correctly(tmp_path, monkeypatch) -> None:
+    """A run folder given relative to the working directory (as `--out demo_out`)."""
+    import numpy as np
+
+    from meshwright.report.images import save_image
+    from meshwright.report.run import open_run
+
+    monkeypatch.chdir(tmp_path)
+    with open_run("rel_out", pipeline="test", config={}) as run:
+        save_image(np.full((8, 8, 3), 200, np.uint8), run.path("a.png"))
+        run.add_image("picture", run.path("a.png"))
+        run.add_image("by name", "a.png")
+    html = (tmp_path / "rel_out" / "report.html").read_text()
+    assert "is missing" not in html
+    assert html.count('src="a.png"') == 2

@@ -98,7 +98,7 @@ class RunOutput:
         command: Sequence[str] | None,
         title: str | None = None,
     ) -> None:
-        self.out_dir = out_dir
+        self.out_dir = Path(out_dir).absolute()  # relative image paths stay right
         self.pipeline = pipeline
         self.config = config
         self.command = None if command is None else [str(c) for c in command]
