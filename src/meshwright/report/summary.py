@@ -24,7 +24,11 @@ def _fields(attributes: Mapping[str, np.ndarray]) -> dict[str, str]:
 
 
 def _meta(meta: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in meta.items() if isinstance(v, str | int | float | bool | list | tuple)}
+    return {
+        k: v
+        for k, v in meta.items()
+        if k != "warnings" and isinstance(v, str | int | float | bool | list | tuple)
+    }
 
 
 def summarize(obj: Any) -> dict[str, Any]:
