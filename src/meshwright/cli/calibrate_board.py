@@ -1,0 +1,191 @@
+"""``meshwright calibrate chessboard`` and ``meshwright calibrate stereo``: board calibration.
+
+The commands parse options, call :mod:`meshwright.calib.mono` / :mod:`meshwright.calib.stereo`,
+print the summary, and write the cameras file plus ``metrics.json`` beside it. ``--left`` and
+``--right`` each take any number of images (``--left a.jpg b.jpg --right c.jpg d.jpg``); click
+options take one value each, so these two are read from the command's remaining arguments.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from meshwright.core.errors import ValidationError
+
+_PATTERN_HELP = (
+    "Board size COLSxROWS: inner corners of a chessboard (10 x 7 squares = 9x6), or circles "
+    "per row x per column of a circle grid."
+)
+_SQUARE_HELP = "Chessboard square side, or circle centre spacing, in metres."
+_BOARD_HELP = "Board kind: chessboard, circles (symmetric grid) or acircles (asymmetric grid)."
+_FLAGS_HELP = (
+    "OpenCV calibration flags, comma-separated: fix-aspect-ratio, fix-principal-point, "
+    "zero-tangent, fix-tangent, fix-k1, fix-k2, fix-k3; with --initial also fix-focal-length, "
+    "use-intrinsic-guess; stereo also same-focal-length with --refine-intrinsics. "
+    "rational-model is refused: cameras hold 5 distortion coefficients."
+)
+_MAX_RMS_HELP = "Reject views whose reprojection RMS exceeds this, in pixels (default: no limit)."
+_FACTOR_HELP = (
+    "Reject views whose RMS exceeds this multiple of the median view RMS (unitless; 0 = never)."
+)
+_DETECTOR_HELP = (
+    "Chessboard detector: auto (findChessboardCorners + cornerSubPix, then the SB detector), "
+    "classic or sb."
+)
+_WINDOW_HELP = "Fixed cornerSubPix half-window in pixels (default: adapted to the corner spacing)."
+
+
+def _factor(value: float) -> float | None:
+    return None if value == 0 else value
+
+
+def _metrics_path(out: Path) -> Path:
+    return out.parent / "metrics.json"
+
+
+def split_left_right(args: list[str]) -> tuple[list[str], list[str]]:
+    """Split ``--left A B --right C D`` (also ``--left=A``, repeated groups) into two lists.
+
+    Raises:
+        ValidationError: a token outside a ``--left`` / ``--right`` group, or an unknown option.
+    """
+    groups: dict[str, list[str]] = {"left": [], "right": []}
+    current: str | None = None
+    for token in args:
+        if token.startswith("--"):
+            name, eq, value = token[2:].partition("=")
+            if name not in groups:
+                raise ValidationError(f"unknown option {token!r} (see --help)")
+            current = name
+            if eq:
+                groups[name].append(value)
+            continue
+        if current is None:
+            raise ValidationError(
+                f"unexpected argument {token!r}: give the images as --left IMG... --right IMG..."
+            )
+        groups[current].append(token)
+    return groups["left"], groups["right"]
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``chessboard`` and ``stereo`` commands to ``app`` (the ``calibrate`` sub-app)."""
+
+    @app.command("chessboard")
+    def chessboard_command(
+        images: Annotated[
+            list[Path], typer.Argument(help="Board images (PNG, JPEG, ...), all of one size.")
+        ],
+        out: Annotated[
+            Path, typer.Option(help="Cameras file to write (JSON); metrics.json goes beside it.")
+        ],
+        pattern: Annotated[str, typer.Option(help=_PATTERN_HELP)] = "9x6",
+        square: Annotated[float, typer.Option(help=_SQUARE_HELP)] = 0.025,
+        board: Annotated[str, typer.Option(help=_BOARD_HELP)] = "chessboard",
+        flags: Annotated[str, typer.Option(help=_FLAGS_HELP)] = "",
+        max_rms: Annotated[float | None, typer.Option(help=_MAX_RMS_HELP)] = None,
+        reject_factor: Annotated[float, typer.Option(help=_FACTOR_HELP)] = 3.0,
+        detector: Annotated[str, typer.Option(help=_DETECTOR_HELP)] = "auto",
+        subpix_window: Annotated[int | None, typer.Option(help=_WINDOW_HELP)] = None,
+        initial: Annotated[
+            Path | None,
+            typer.Option(
+                help="Cameras file whose first camera gives start values of K (px) and "
+                "distortion (sets use-intrinsic-guess)."
+            ),
+        ] = None,
+    ) -> None:
+        """Calibrate one camera from images of a chessboard or circle grid (Zhang's method)."""
+        from meshwright.calib.mono import calibrate_camera
+        from meshwright.io.cameras import read_cameras, write_cameras
+        from meshwright.report.metrics import write_metrics
+
+        start = None
+        if initial is not None:
+            found = read_cameras(initial)
+            if not found:
+                raise ValidationError(f"{initial}: holds no camera to start from")
+            start = found[0]
+
+        result = calibrate_camera(
+            images,
+            pattern=pattern,
+            square=square,
+            board=board,
+            flags=flags,
+            reject_factor=_factor(reject_factor),
+            max_rms=max_rms,
+            detector=detector,
+            subpix_window=subpix_window,
+            initial=start,
+        )
+        write_cameras(result.camera, out, unit="m")
+        metrics = write_metrics({"calibration": result.metrics()}, _metrics_path(out))
+        typer.echo(result.summary())
+        typer.echo(f"wrote {out} and {metrics}")
+
+    @app.command(
+        "stereo",
+        context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+    )
+    def stereo_command(
+        ctx: typer.Context,
+        out: Annotated[
+            Path,
+            typer.Option(
+                help="Cameras file to write (JSON: 'left' at the origin, 'right' posed by R, T "
+                "in metres); metrics.json goes beside it."
+            ),
+        ],
+        pattern: Annotated[str, typer.Option(help=_PATTERN_HELP)] = "9x6",
+        square: Annotated[float, typer.Option(help=_SQUARE_HELP)] = 0.025,
+        board: Annotated[str, typer.Option(help=_BOARD_HELP)] = "chessboard",
+        flags: Annotated[str, typer.Option(help=_FLAGS_HELP)] = "",
+        max_rms: Annotated[float | None, typer.Option(help=_MAX_RMS_HELP)] = None,
+        reject_factor: Annotated[float, typer.Option(help=_FACTOR_HELP)] = 3.0,
+        refine_intrinsics: Annotated[
+            bool,
+            typer.Option(
+                help="Refine both cameras' intrinsics in the stereo fit (default: keep the "
+                "single-camera calibrations fixed)."
+            ),
+        ] = False,
+        detector: Annotated[str, typer.Option(help=_DETECTOR_HELP)] = "auto",
+        subpix_window: Annotated[int | None, typer.Option(help=_WINDOW_HELP)] = None,
+    ) -> None:
+        """Calibrate a stereo rig: --left IMG... --right IMG... (pairs in the same order).
+
+        --left IMG...: the left camera's board images. --right IMG...: the right camera's,
+        the n-th right image taken together with the n-th left one. Prints the baseline in
+        metres and in squares.
+        """
+        from meshwright.calib.stereo import calibrate_stereo
+        from meshwright.io.cameras import write_cameras
+        from meshwright.report.metrics import write_metrics
+
+        left, right = split_left_right(list(ctx.args))
+        if not left or not right:
+            raise ValidationError(
+                "give both image lists: --left IMG... --right IMG... "
+                f"(got {len(left)} left, {len(right)} right)"
+            )
+        result = calibrate_stereo(
+            left,
+            right,
+            pattern=pattern,
+            square=square,
+            board=board,
+            flags=flags,
+            reject_factor=_factor(reject_factor),
+            max_rms=max_rms,
+            refine_intrinsics=refine_intrinsics,
+            detector=detector,
+            subpix_window=subpix_window,
+        )
+        write_cameras(list(result.cameras), out, unit="m")
+        metrics = write_metrics({"calibration": result.metrics()}, _metrics_path(out))
+        typer.echo(result.summary())
+        typer.echo(f"wrote {out} and {metrics}")
