@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +74,5 @@ def test_random_bytes_raise_only_meshwright_errors(data: bytes) -> None:
         path = Path(d) / "x.csv"
         path.write_bytes(b"camera,point,u,v\n" + data)
         for reader in (read_observations, read_control_points):
-            try:
+            with contextlib.suppress(MeshwrightError):
                 reader(path)
-            except MeshwrightError:
-                pass

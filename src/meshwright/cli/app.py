@@ -134,6 +134,16 @@ def demo_command(
     typer.echo(f"metrics: {result.metrics_path}")
 
 
+def _register_subcommands() -> None:
+    from meshwright.cli import calibrate, triangulate
+
+    app.add_typer(calibrate.app, name="calibrate")
+    triangulate.register(app)
+
+
+_register_subcommands()
+
+
 def main() -> None:
     """Entry point: run the app, map MeshwrightError to one line on stderr and exit code 2."""
     try:
