@@ -175,3 +175,14 @@ def test_distortion_inverse_property(k1, k2, p1, p2, u, v) -> None:
     ideal = cam.undistort_points([[u, v]])
     if np.isfinite(ideal).all():  # non-invertible (fold-over) distortion gives NaN, never garbage
         assert np.abs(cam.distort_points(ideal) - [[u, v]]).max() < 1e-6
+
+
+def test_undistortion_refuses_roots_beyond_the_fold_over() -> None:
+    """Strong barrel distortion folds back beyond r ~ 1.3: such pixels have no valid ray."""
+    cam = Camera(640, 480, [[100.0, 0, 320], [0, 100.0, 240], [0, 0, 1]], [-0.3, 0, 0, 0, 0])
+    # distorted radius r_d = r (1 - 0.3 r^2) peaks at r = 1/sqrt(0.9): r_d max = 0.7027
+    inside = cam.undistort_points([[320 + 100 * 0.69, 240.0]])
+    beyond = cam.undistort_points([[320 + 100 * 0.75, 240.0]])
+    assert np.isfinite(inside).all() and np.isnan(beyond).all()
+    x_ideal = (inside[0, 0] - 320.0) / 100.0  # the root found is on the invertible branch
+    assert 0.69 < x_ideal < 1 / np.sqrt(0.9)

@@ -85,8 +85,27 @@ def undistort_normalized(
     with np.errstate(invalid="ignore"):
         residual = np.abs(distort_normalized(xy, dist) - target).max(axis=1)
         ok = residual < 1e-12 * np.maximum(1.0, np.abs(target).max(axis=1))
+        # a root beyond the fold-over of the distortion (Jacobian determinant <= 0) is not the
+        # ray that produced the pixel: reject it rather than return a wrong direction
+        ok &= distortion_jacobian_det(xy, dist) > 0
     xy[~ok] = np.nan
     return xy, ok
+
+
+def distortion_jacobian_det(xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """(n,) determinant of d(distorted)/d(undistorted) at (n, 2) normalised coordinates.
+
+    Positive where the distortion is locally invertible; <= 0 beyond its fold-over.
+    """
+    k1, k2, p1, p2, k3 = dist
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    drad = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+    a = radial + 2.0 * x * x * drad + 2.0 * p1 * y + 6.0 * p2 * x
+    b = 2.0 * x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y
+    d = radial + 2.0 * y * y * drad + 6.0 * p1 * y + 2.0 * p2 * x
+    return np.asarray(a * d - b * b)
 
 
 @dataclass(frozen=True, eq=False)
