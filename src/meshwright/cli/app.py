@@ -135,10 +135,12 @@ def demo_command(
 
 
 def _register_subcommands() -> None:
-    from meshwright.cli import calibrate, triangulate
+    from meshwright.cli import calibrate, cloud, register, triangulate
 
     app.add_typer(calibrate.app, name="calibrate")
+    app.add_typer(cloud.app, name="cloud")
     triangulate.register(app)
+    register.register(app)
 
 
 _register_subcommands()
