@@ -370,7 +370,7 @@ _DOC_ARGS = """
         cloud: ``PointCloud`` or (n, 3) float64 points, any length unit.
         threshold: inlier distance, unit of the input (> 0); about 2-3 times the noise.
         iterations: most minimal samples drawn (count).
-        seed: random seed (int) for reproducible samples, or None.
+        seed: random seed (int, default 0: reproducible samples), or None for fresh entropy.
         confidence: stop early once an all-inlier sample was drawn with this probability.
         score_points: hypotheses are scored on a random subset of at most this many points.
         refine: 'robust' (default): Cauchy-loss refinement of the best hypothesis (see
@@ -384,7 +384,7 @@ def ransac_plane(
     threshold: float,
     *,
     iterations: int = 1000,
-    seed: int | None = None,
+    seed: int | None = 0,
     confidence: float = 0.999,
     score_points: int = 20000,
     refine: Literal["robust", "inliers"] = "robust",
@@ -409,7 +409,7 @@ def ransac_sphere(
     threshold: float,
     *,
     iterations: int = 1000,
-    seed: int | None = None,
+    seed: int | None = 0,
     confidence: float = 0.999,
     score_points: int = 20000,
     radius_range: tuple[float, float] | None = None,
@@ -435,7 +435,7 @@ def ransac_circle(
     threshold: float,
     *,
     iterations: int = 1000,
-    seed: int | None = None,
+    seed: int | None = 0,
     confidence: float = 0.999,
     score_points: int = 20000,
     radius_range: tuple[float, float] | None = None,
@@ -458,7 +458,7 @@ def ransac_line(
     threshold: float,
     *,
     iterations: int = 1000,
-    seed: int | None = None,
+    seed: int | None = 0,
     confidence: float = 0.999,
     score_points: int = 20000,
     refine: Literal["robust", "inliers"] = "robust",
@@ -480,7 +480,7 @@ def ransac_cylinder(
     threshold: float,
     *,
     iterations: int = 1000,
-    seed: int | None = None,
+    seed: int | None = 0,
     confidence: float = 0.999,
     score_points: int = 20000,
     radius_range: tuple[float, float] | None = None,
