@@ -28,6 +28,10 @@ from meshwright.core.pointcloud import PointCloud
 from meshwright.core.transform import RigidTransform
 
 GlobalMethod = Literal["ransac", "fgr", "auto"]
+# Fine ICP starts from a coarse ICP solution: it needs few iterations, and relative changes
+# below 1e-5 move the bunny poses by less than 0.001 deg.
+FINE_TOLERANCE = 1e-5
+FINE_ITERATIONS = 30
 
 
 def auto_voxel(clouds: list[PointCloud], *, divisions: float = 15.0) -> float:
@@ -227,7 +231,9 @@ def register_prepared(
 ) -> RegistrationResult:
     """:func:`register_global` on scans already prepared by :func:`prepare_scan`.
 
-    The reverse registration runs only when the forward one passed its checks.
+    The reverse registration runs only when the forward one passed its checks, and only to
+    the coarse level (RANSAC + ICP at ``voxel``): that is enough to see whether the solution
+    repeats, at a third of the cost of a second full registration.
     """
     v = source.voxel
     if method not in ("ransac", "fgr", "auto"):
@@ -235,7 +241,7 @@ def register_prepared(
     forward = _one_way(source, target, seed, method)
     if not check_reverse or not forward.ok:
         return forward
-    backward = _one_way(target, source, seed + 1, method)
+    backward = _one_way(target, source, seed + 1, method, fine=False)
     angle, shift = _transform_gap(forward.transform, backward.transform.inverse())
     reasons = list(forward.reasons)
     if angle > max_angle_gap_deg or shift > 2.0 * v:
@@ -264,11 +270,16 @@ def _fgr(s: PointCloud, fs: Any, t: PointCloud, ft: Any, voxel: float) -> RigidT
 
 
 def _one_way(
-    source: PreparedScan, target: PreparedScan, seed: int, method: GlobalMethod = "ransac"
+    source: PreparedScan,
+    target: PreparedScan,
+    seed: int,
+    method: GlobalMethod = "ransac",
+    *,
+    fine: bool = True,
 ) -> RegistrationResult:
     if method in ("fgr", "auto"):
         coarse = _fgr(source.coarse, source.features, target.coarse, target.features, source.voxel)
-        result = _refine(source, target, coarse)
+        result = _refine(source, target, coarse, fine=fine)
         if result.ok or method == "fgr":
             return result
     coarse = _ransac(
@@ -279,11 +290,11 @@ def _one_way(
         source.voxel,
         seed,
     )
-    return _refine(source, target, coarse)
+    return _refine(source, target, coarse, fine=fine)
 
 
 def _refine(
-    source: PreparedScan, target: PreparedScan, coarse: RigidTransform
+    source: PreparedScan, target: PreparedScan, coarse: RigidTransform, *, fine: bool = True
 ) -> RegistrationResult:
     mid = icp(
         source.coarse,
@@ -296,9 +307,18 @@ def _refine(
     rough = check_alignment(
         source.coarse, target.coarse, mid.transform, max_distance=1.5 * source.voxel
     )
-    if not rough.ok:  # no use refining a pair that already fails at the coarse level
+    if not rough.ok or not fine:  # no use refining a pair that already fails coarsely
         return _with_check(mid, rough)
     d = 1.5 * source.fine_voxel
-    result = icp(source.fine, target.fine, max_distance=d, init=mid.transform, check=False)
+    result = icp(
+        source.fine,
+        target.fine,
+        max_distance=d,
+        init=mid.transform,
+        check=False,
+        relative_fitness=FINE_TOLERANCE,
+        relative_rmse=FINE_TOLERANCE,
+        max_iterations=FINE_ITERATIONS,
+    )
     chk = check_alignment(source.fine, target.fine, result.transform, max_distance=d)
     return _with_check(result, chk)
