@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ from typer.testing import CliRunner
 from meshwright.cli.register import register
 from meshwright.cloud.global_registration import register_global
 from meshwright.cloud.icp import icp
-from meshwright.cloud.multiscan import register_scans
+from meshwright.cloud.multiscan import pairs_to_retry, register_scans
 from meshwright.core.errors import TooFewPointsError, ValidationError
 from meshwright.core.pointcloud import PointCloud
 from meshwright.core.transform import RigidTransform
@@ -267,3 +268,26 @@ def test_register_cli_writes_poses_merged_and_report(bunny, tmp_path: Path) -> N
     assert metrics["register"]["ok"] is True
     assert "bun045.ply->bun000.ply" in metrics["register"]["pairs"]
     assert (out / "report.html").is_file()
+
+
+def test_pairs_to_retry_skips_failed_pairs_between_well_connected_scans() -> None:
+    ok, bad = SimpleNamespace(ok=True), SimpleNamespace(ok=False)
+    # scans 0-1-2 form a triangle of trusted pairs; 3 hangs on one pair; 4 has none
+    results = {
+        (0, 1): ok,
+        (0, 2): ok,
+        (1, 2): ok,
+        (2, 3): ok,
+        (0, 3): bad,  # 3 has a single trusted pair: retry
+        (1, 4): bad,  # 4 is disconnected: retry
+        (0, 4): bad,
+        (1, 3): bad,
+        (5, 6): bad,
+        (0, 5): ok,
+        (5, 1): ok,
+        (6, 0): ok,
+        (6, 2): ok,
+    }
+    retry = pairs_to_retry(7, results)  # type: ignore[arg-type]
+    assert retry == [(0, 3), (1, 4), (0, 4), (1, 3)]
+    assert pairs_to_retry(7, results, min_edges=1) == [(1, 4), (0, 4)]  # type: ignore[arg-type]

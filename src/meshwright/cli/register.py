@@ -42,10 +42,11 @@ def register_command(
         str,
         typer.Option(
             "--method",
-            help="Pairwise coarse step: 'ransac' (FPFH + RANSAC), 'fgr' (fast global "
-            "registration, faster, less robust) or 'auto' (FGR, RANSAC where it fails).",
+            help="Pairwise coarse step: 'auto' (FGR on every pair, then FPFH + RANSAC on "
+            "failed pairs of poorly connected scans), 'ransac' (RANSAC on every pair) or "
+            "'fgr' (fast global registration only: fastest, least robust).",
         ),
-    ] = "ransac",
+    ] = "auto",
     render: Annotated[
         bool, typer.Option("--render/--no-render", help="Add a picture of the merged cloud.")
     ] = True,

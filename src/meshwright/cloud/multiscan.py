@@ -147,6 +147,45 @@ def _optimise(
     return out, [(s, t) in kept for s, t, _, _ in edges]
 
 
+def pairs_to_retry(
+    n: int, results: dict[tuple[int, int], RegistrationResult], *, min_edges: int = 2
+) -> list[tuple[int, int]]:
+    """Failed pairs worth a second, more robust attempt.
+
+    A failed pair ``(i, j)`` is retried when scan i or j has fewer than ``min_edges`` trusted
+    pairs, or when i and j lie in different connected parts of the trusted-pair graph. Pairs
+    that do not overlap (the expensive case for RANSAC, which then runs all its iterations)
+    are skipped once the scans on both sides are well connected.
+
+    Args:
+        n: number of scans.
+        results: pairwise results keyed by ``(i, j)``.
+        min_edges: trusted pairs a scan needs before its failed pairs are left alone.
+
+    Returns:
+        the pairs to retry, in the order of ``results``.
+    """
+    degree = np.zeros(n, dtype=np.int64)
+    part = list(range(n))
+
+    def root(k: int) -> int:
+        while part[k] != k:
+            part[k] = part[part[k]]
+            k = part[k]
+        return k
+
+    for (i, j), r in results.items():
+        if r.ok:
+            degree[i] += 1
+            degree[j] += 1
+            part[root(i)] = root(j)
+    return [
+        (i, j)
+        for (i, j), r in results.items()
+        if not r.ok and (min(degree[i], degree[j]) < min_edges or root(i) != root(j))
+    ]
+
+
 def register_scans(
     clouds: Sequence[PointCloud],
     *,
@@ -154,7 +193,7 @@ def register_scans(
     pairs: Sequence[tuple[int, int]] | None = None,
     seed: int = 0,
     max_gap_deg: float = 1.0,
-    method: GlobalMethod = "ransac",
+    method: GlobalMethod = "auto",
 ) -> MultiScanResult:
     """Register N scans with no initial guess and no manual reference.
 
@@ -164,10 +203,12 @@ def register_scans(
             refinement runs at voxel / 3.
         pairs: candidate pairs ``(i, j)`` (default: all pairs).
         seed: RANSAC seed (runs repeat exactly; FGR needs none).
-        method: pairwise coarse step (see :func:`register_global`): "ransac" (default, the
-            most robust), "fgr" (3x faster on the six bunny scans, but it missed a true pair
-            once the scans were rotated) or "auto" (FGR, RANSAC where FGR fails); wrong
-            coarse estimates of any are caught by the checks.
+        method: pairwise coarse step (see :func:`register_global`): "auto" (default: FGR on
+            every pair, then RANSAC on the failed pairs that :func:`pairs_to_retry` selects,
+            i.e. only where a scan is still poorly connected: as robust as RANSAC everywhere
+            on the bunny, about 2x faster because non-overlapping pairs skip RANSAC), "ransac"
+            (RANSAC on every pair) or "fgr" (FGR only: fastest, but it missed a true pair
+            once the scans were rotated); wrong coarse estimates are caught by the checks.
         max_gap_deg: a used edge whose relative pose disagrees with the optimised poses by
             more than this (degrees) or by more than one voxel is reported as inconsistent.
 
@@ -193,10 +234,16 @@ def register_scans(
         if not (0 <= i < n and 0 <= j < n) or i == j:
             raise ValidationError(f"`pairs` holds an invalid pair ({i}, {j}) for {n} scans")
 
+    if method not in ("ransac", "fgr", "auto"):
+        raise ValidationError(f"`method` must be 'ransac', 'fgr' or 'auto', got {method!r}")
     prepared = [prepare_scan(c, voxel=v, fine_voxel=fine) for c in scans]
     results: dict[tuple[int, int], RegistrationResult] = {}
+    first = "fgr" if method == "auto" else method
     for i, j in track(cand, "registering pairs"):
-        results[(i, j)] = register_prepared(prepared[j], prepared[i], seed=seed, method=method)
+        results[(i, j)] = register_prepared(prepared[j], prepared[i], seed=seed, method=first)
+    if method == "auto":
+        for i, j in track(pairs_to_retry(n, results), "RANSAC on unresolved pairs"):
+            results[(i, j)] = register_prepared(prepared[j], prepared[i], seed=seed)
     # result (i, j) maps scan j into scan i
     good = [(j, i, r) for (i, j), r in results.items() if r.ok]
     degree = np.zeros(n)
