@@ -135,12 +135,27 @@ def demo_command(
 
 
 def _register_subcommands() -> None:
-    from meshwright.cli import calibrate, cloud, register, triangulate
+    from meshwright.cli import (
+        calibrate,
+        cloud,
+        evaluate,
+        mesh,
+        nurbs,
+        quality,
+        register,
+        stereo,
+        triangulate,
+    )
 
     app.add_typer(calibrate.app, name="calibrate")
     app.add_typer(cloud.app, name="cloud")
+    app.add_typer(mesh.app, name="mesh")
+    app.add_typer(nurbs.app, name="nurbs")
+    app.add_typer(stereo.app, name="stereo")
+    app.add_typer(evaluate.app, name="evaluate")
     triangulate.register(app)
     register.register(app)
+    quality.register(app)
 
 
 _register_subcommands()

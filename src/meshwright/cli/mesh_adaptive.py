@@ -1,0 +1,170 @@
+"""``meshwright mesh resample|adaptive|nodal``: regular, adaptive and seed 004 grid meshes.
+
+The commands parse options, call :func:`meshwright.surface.resample.resample_mesh`,
+:func:`meshwright.surface.adaptive.adaptive_mesh` and
+:func:`meshwright.surface.nodal.nodal_grid_mesh`, save the mesh with :func:`meshwright.io.save`
+(atomic), print a short summary and write ``metrics.json`` beside OUT. No algorithm here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from meshwright.core.errors import FormatError, ValidationError
+from meshwright.core.mesh import Mesh
+from meshwright.core.pointcloud import PointCloud
+
+_IN_HELP = "Input point cloud (or mesh: its vertices are used); any format meshwright reads."
+_OUT_HELP = "Output mesh file (.ply, .obj, .glb); metrics.json is written beside it."
+_PLANE_HELP = "Projection plane: 'fit' (least-squares plane), 'xy', or a normal 'nx,ny,nz'."
+
+
+def _load_points(path: Path) -> PointCloud:
+    from meshwright.io import load
+
+    obj = load(path)
+    if isinstance(obj, Mesh):
+        return obj.to_pointcloud()
+    if not isinstance(obj, PointCloud):
+        raise FormatError(f"holds a {type(obj).__name__}, not a point cloud or mesh", path=path)
+    return obj
+
+
+def _plane(text: str) -> str | list[float]:
+    if text in ("fit", "xy"):
+        return text
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValidationError(
+            f"`--plane` must be 'fit', 'xy' or a normal 'nx,ny,nz', got {text!r}"
+        ) from None
+    if len(values) != 3:
+        raise ValidationError(f"`--plane` normal needs 3 comma-separated numbers, got {text!r}")
+    return values
+
+
+def _finish(mesh: Mesh, out: Path, section: str, metrics: dict[str, Any]) -> None:
+    from meshwright.io import save
+    from meshwright.report.metrics import write_metrics
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save(mesh, out)
+    path = write_metrics({section: metrics}, out.parent / "metrics.json")
+    typer.echo(f"wrote {out} ({mesh.n_vertices} vertices, {mesh.n_faces} faces) and {path}")
+
+
+def resample_command(
+    src: Annotated[Path, typer.Argument(help=_IN_HELP)],
+    out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
+    spacing: Annotated[
+        float, typer.Option("--spacing", help="Grid spacing in the plane, cloud unit.")
+    ],
+    deviation: Annotated[
+        float | None,
+        typer.Option(
+            "--deviation",
+            help="Noise threshold, cloud unit: points farther than this from the mesh are "
+            "rejected and the mesh rebuilt.",
+        ),
+    ] = None,
+    radius: Annotated[
+        float | None,
+        typer.Option(
+            "--radius",
+            help="Neighbourhood radius of a node's fit, cloud unit (default: the spacing).",
+        ),
+    ] = None,
+    plane: Annotated[str, typer.Option("--plane", help=_PLANE_HELP)] = "fit",
+) -> None:
+    """Regular resampling mesh with noise reduction (seed 000)."""
+    from meshwright.surface.resample import resample_mesh
+
+    cloud = _load_points(src)
+    mesh, stats = resample_mesh(
+        cloud, spacing=spacing, deviation=deviation, radius=radius, plane=_plane(plane)
+    )
+    typer.echo(
+        f"resample: {stats.n_nodes} nodes, {stats.n_faces} faces, "
+        f"{stats.n_rejected} of {stats.n_points} points rejected, "
+        f"deviation RMS {stats.deviation_rms:.4g} {cloud.unit or ''}".rstrip()
+    )
+    _finish(mesh, out, "resample", {**stats.as_metrics(), "plane": plane})
+
+
+def adaptive_command(
+    src: Annotated[Path, typer.Argument(help=_IN_HELP)],
+    out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
+    max_deviation: Annotated[
+        float,
+        typer.Option("--max-deviation", help="Deviation error threshold, cloud unit."),
+    ],
+    initial_spacing: Annotated[
+        float | None,
+        typer.Option(
+            "--initial-spacing",
+            help="Spacing of the rough regular mesh, cloud unit (default: extent / 16).",
+        ),
+    ] = None,
+    max_iterations: Annotated[
+        int, typer.Option("--max-iterations", min=0, help="Most refinement passes.")
+    ] = 30,
+    plane: Annotated[str, typer.Option("--plane", help=_PLANE_HELP)] = "fit",
+) -> None:
+    """Two-step adaptive mesh: rough regular mesh, refined where the deviation is too large."""
+    from meshwright.surface.adaptive import adaptive_mesh
+
+    cloud = _load_points(src)
+    mesh, stats = adaptive_mesh(
+        cloud,
+        max_deviation=max_deviation,
+        initial_spacing=initial_spacing,
+        max_iterations=max_iterations,
+        plane=_plane(plane),
+    )
+    state = "converged" if stats.converged else "NOT converged"
+    typer.echo(
+        f"adaptive: {stats.n_rough_faces} rough -> {stats.n_faces} faces in "
+        f"{len(stats.iterations) - 1} passes, max deviation {stats.max_deviation:.4g} "
+        f"{cloud.unit or ''} ({state})"
+    )
+    _finish(mesh, out, "adaptive", {**stats.as_metrics(), "plane": plane})
+
+
+def nodal_command(
+    src: Annotated[Path, typer.Argument(help=_IN_HELP)],
+    out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
+    spacing: Annotated[
+        float,
+        typer.Option("--spacing", help="Side t of the equilateral grid triangles, cloud unit."),
+    ],
+    plane: Annotated[str, typer.Option("--plane", help=_PLANE_HELP)] = "xy",
+    depth: Annotated[
+        str,
+        typer.Option(
+            "--depth",
+            help="'point': vertices are the selected points (seed 004); 'fit': their height "
+            "from a local quadric through the points within spacing / 2 (less noise).",
+        ),
+    ] = "point",
+) -> None:
+    """Seed 004's nodal grid mesh (equilateral grid, nodal point repositioning A/B/C)."""
+    from meshwright.surface.nodal import nodal_grid_mesh
+
+    cloud = _load_points(src)
+    mesh, stats = nodal_grid_mesh(cloud, spacing=spacing, plane=_plane(plane), depth=depth)
+    typer.echo(
+        f"nodal: {stats.n_nodes} nodes of {stats.n_grid_nodes}, {stats.n_faces} faces, "
+        f"RMS {stats.rms:.4g} {cloud.unit or ''}".rstrip()
+    )
+    _finish(mesh, out, "nodal", {**stats.as_metrics(), "plane": plane, "depth": depth})
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``resample``, ``adaptive`` and ``nodal`` to ``app`` (the ``mesh`` sub-app)."""
+    app.command("resample")(resample_command)
+    app.command("adaptive")(adaptive_command)
+    app.command("nodal")(nodal_command)

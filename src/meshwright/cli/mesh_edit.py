@@ -1,0 +1,211 @@
+"""``meshwright mesh fill-holes|despike|smooth|decimate IN --out OUT``: surface editing.
+
+The commands parse options, call :mod:`meshwright.surface.holes`,
+:mod:`meshwright.surface.spikes`, :mod:`meshwright.surface.smoothing` and
+:mod:`meshwright.surface.decimate`, save the result with :func:`meshwright.io.save` (atomic),
+print a short summary and write ``metrics.json`` beside OUT. They hold no algorithm of their own.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from meshwright.core.errors import FormatError, ValidationError
+from meshwright.core.mesh import Mesh
+
+_IN_HELP = "Input triangle mesh file (PLY, OBJ, glTF, ...)."
+_OUT_HELP = "Output mesh file (suffix picks the format); metrics.json is written beside it."
+
+
+def _load_mesh(path: Path) -> Mesh:
+    from meshwright.io import load
+
+    obj = load(path)
+    if not isinstance(obj, Mesh):
+        raise FormatError(f"holds a {type(obj).__name__}, not a triangle mesh", path=path)
+    return obj
+
+
+def _finish(mesh: Mesh, out: Path, section: str, metrics: dict[str, Any]) -> None:
+    from meshwright.io import save
+    from meshwright.report.metrics import write_metrics
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save(mesh, out)
+    path = write_metrics({section: metrics}, out.parent / "metrics.json")
+    typer.echo(f"wrote {out} ({mesh.n_vertices} vertices, {mesh.n_faces} faces) and {path}")
+
+
+def fill_holes_command(
+    src: Annotated[Path, typer.Argument(help=_IN_HELP)],
+    out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
+    max_hole_edges: Annotated[
+        int | None,
+        typer.Option("--max-hole-edges", min=3, help="Fill only holes with at most N edges."),
+    ] = None,
+    max_hole_diameter: Annotated[
+        float | None,
+        typer.Option(
+            "--max-hole-diameter", help="Fill only holes at most this wide, in the mesh's unit."
+        ),
+    ] = None,
+    fill_border: Annotated[
+        bool,
+        typer.Option(
+            "--fill-border",
+            help="Also fill the longest loop of each part when it spans at least half the "
+            "part (by default taken as an open scan's outer border and left open).",
+        ),
+    ] = False,
+) -> None:
+    """Close holes up to a size (fitted, faired patches) and report the holes left open."""
+    from meshwright.surface.holes import fill_holes
+
+    mesh = _load_mesh(src)
+    result, report = fill_holes(
+        mesh,
+        max_hole_edges=max_hole_edges,
+        max_hole_diameter=max_hole_diameter,
+        keep_outer_border=not fill_border,
+    )
+    typer.echo(
+        f"fill-holes: {report.n_found} holes found, {report.n_filled} filled, "
+        f"{report.n_left} left open ({report.n_borders} outer borders kept)"
+    )
+    for hole in report.holes:
+        if not hole.filled and not hole.is_border:
+            typer.echo(
+                f"  left open: {hole.n_edges} edges, diameter {hole.diameter:.6g}: {hole.reason}"
+            )
+    _finish(
+        result,
+        out,
+        "fill_holes",
+        {
+            "unit": mesh.unit,
+            "max_hole_edges": max_hole_edges,
+            "max_hole_diameter": max_hole_diameter,
+            "input_vertices": mesh.n_vertices,
+            "input_faces": mesh.n_faces,
+            "output_vertices": result.n_vertices,
+            "output_faces": result.n_faces,
+            **report.to_dict(),
+        },
+    )
+
+
+def despike_command(
+    src: Annotated[Path, typer.Argument(help=_IN_HELP)],
+    out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
+    threshold: Annotated[
+        float | None,
+        typer.Option(
+            "--threshold",
+            help="Spike score |offset| / local edge length above which a vertex is moved back "
+            "(dimensionless; default: robust median + 8 MAD, at least 0.5).",
+        ),
+    ] = None,
+    iterations: Annotated[
+        int, typer.Option("--iterations", min=1, help="Detection passes at most.")
+    ] = 5,
+) -> None:
+    """Move spike vertices back onto the plane of their neighbours (seed 000)."""
+    from meshwright.surface.spikes import remove_spikes
+
+    mesh = _load_mesh(src)
+    result, report = remove_spikes(mesh, threshold=threshold, iterations=iterations)
+    typer.echo(
+        f"despike: {report.n_fixed} of {mesh.n_vertices} vertices moved back "
+        f"(threshold {report.threshold:.3g}, {report.passes} passes)"
+    )
+    _finish(result, out, "despike", {"unit": mesh.unit, **report.to_dict()})
+
+
+def smooth_command(
+    src: Annotated[Path, typer.Argument(help=_IN_HELP)],
+    out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
+    method: Annotated[
+        str, typer.Option("--method", help="taubin (no shrinkage) or laplacian.")
+    ] = "taubin",
+    iterations: Annotated[int, typer.Option("--iterations", min=1, help="Iterations.")] = 10,
+    max_deviation: Annotated[
+        float | None,
+        typer.Option(
+            "--max-deviation",
+            help="No vertex moves farther than this from its input position, mesh unit.",
+        ),
+    ] = None,
+    weights: Annotated[
+        str, typer.Option("--weights", help="Neighbour weights: uniform or cotangent.")
+    ] = "uniform",
+    fix_boundary: Annotated[
+        bool, typer.Option("--fix-boundary", help="Keep open-border vertices still.")
+    ] = False,
+) -> None:
+    """Laplacian or Taubin smoothing, limited by a deviation tolerance."""
+    from meshwright.surface.smoothing import smooth_mesh
+
+    if method not in ("taubin", "laplacian"):
+        raise ValidationError(f"`--method` must be taubin or laplacian, got {method!r}")
+    if weights not in ("uniform", "cotangent"):
+        raise ValidationError(f"`--weights` must be uniform or cotangent, got {weights!r}")
+    mesh = _load_mesh(src)
+    result, report = smooth_mesh(
+        mesh,
+        method=method,  # type: ignore[arg-type]
+        iterations=iterations,
+        weights=weights,  # type: ignore[arg-type]
+        max_deviation=max_deviation,
+        fix_boundary=fix_boundary,
+    )
+    summary = report.to_dict()
+    typer.echo(
+        f"smooth ({method}, {iterations} iterations): max displacement "
+        f"{summary['max_displacement']:.6g}, {report.n_clamped} vertices at the tolerance"
+    )
+    _finish(result, out, "smooth", {"unit": mesh.unit, **summary})
+
+
+def decimate_command(
+    src: Annotated[Path, typer.Argument(help=_IN_HELP)],
+    out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
+    target_faces: Annotated[
+        int | None, typer.Option("--target-faces", min=1, help="Faces to keep.")
+    ] = None,
+    ratio: Annotated[
+        float | None, typer.Option("--ratio", help="Fraction of the faces to keep, in (0, 1).")
+    ] = None,
+    preserve_border: Annotated[
+        bool,
+        typer.Option(
+            "--preserve-border/--free-border",
+            help="Never collapse edges on an open border (keeps a scan's outline and islands).",
+        ),
+    ] = True,
+) -> None:
+    """Quadric decimation (fast-simplification) with the deviation from the input."""
+    from meshwright.surface.decimate import decimate
+
+    if (target_faces is None) == (ratio is None):
+        raise ValidationError("give exactly one of `--target-faces` and `--ratio`")
+    mesh = _load_mesh(src)
+    result, report = decimate(
+        mesh, target_faces=target_faces, ratio=ratio, preserve_border=preserve_border
+    )
+    unit = mesh.unit or "mesh unit"
+    typer.echo(
+        f"decimate: {report.n_faces_in} -> {report.n_faces_out} faces; deviation rms "
+        f"{report.deviation['rms']:.6g}, max {report.hausdorff:.6g} {unit}"
+    )
+    _finish(result, out, "decimate", {"unit": mesh.unit, **report.to_dict()})
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``fill-holes``, ``despike``, ``smooth`` and ``decimate`` to ``app`` (``mesh``)."""
+    app.command("fill-holes")(fill_holes_command)
+    app.command("despike")(despike_command)
+    app.command("smooth")(smooth_command)
+    app.command("decimate")(decimate_command)

@@ -1,0 +1,123 @@
+"""``meshwright quality MESH [--reference CLOUD_OR_MESH] --json OUT.json``: the mesh quality report.
+
+Parses options, calls :func:`meshwright.surface.quality.mesh_quality`, prints a readable summary
+and writes the report as JSON (atomically, via :func:`meshwright.report.metrics.write_metrics`).
+No algorithm of its own.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from meshwright.core.errors import FormatError
+from meshwright.core.mesh import Mesh
+from meshwright.core.pointcloud import PointCloud
+
+
+def _load_mesh(path: Path) -> Mesh:
+    from meshwright.io import load
+
+    obj = load(path)
+    if not isinstance(obj, Mesh):
+        raise FormatError(f"holds a {type(obj).__name__}, not a triangle mesh", path=path)
+    return obj
+
+
+def _load_reference(path: Path) -> Mesh | PointCloud:
+    from meshwright.io import load
+
+    obj = load(path)
+    if isinstance(obj, Mesh) and obj.n_faces == 0:
+        return obj.to_pointcloud()
+    if not isinstance(obj, Mesh | PointCloud):
+        raise FormatError(
+            f"holds a {type(obj).__name__}, not a point cloud or mesh to compare with", path=path
+        )
+    return obj
+
+
+def _number(value: float, digits: int = 4) -> str:
+    return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}g}"
+
+
+def format_quality(metrics: dict[str, Any]) -> str:
+    """A few readable lines from ``QualityReport.to_metrics()`` output."""
+    unit = metrics.get("unit") or "(mesh unit)"
+    ma = metrics["min_angle_deg"]
+    lines = [
+        f"faces {metrics['n_faces']}, vertices {metrics['n_vertices']}, "
+        f"components {metrics['n_components']}, Euler characteristic "
+        f"{metrics['euler_characteristic']}",
+        f"reliability (min angle >= {metrics['angle_threshold_deg']:.4g} deg): "
+        f"{metrics['reliability']:.4f}",
+        "min angle deg: "
+        + ", ".join(f"{k} {_number(ma[k], 3)}" for k in ("p0", "p1", "p5", "p25", "p50", "mean")),
+        f"area ratio {_number(metrics['area_ratio'])}, edge ratio "
+        f"{_number(metrics['edge_ratio'])}, node quality "
+        f"{_number(metrics['node_quality']['mean'])}",
+        f"manifold {metrics['is_manifold']}, closed {metrics['is_closed']}, boundary loops "
+        f"{metrics['n_boundary_loops']}, holes {metrics['n_holes']}",
+        f"duplicate faces {metrics['n_duplicate_faces']}, degenerate faces "
+        f"{metrics['n_degenerate_faces']}, unreferenced vertices "
+        f"{metrics['n_unreferenced_vertices']}",
+    ]
+    if "deviation_rms" in metrics:
+        lines.append(
+            f"deviation from reference: RMS {_number(metrics['deviation_rms'])} {unit}, mean "
+            f"{_number(metrics['deviation_mean'])} {unit}, max (Hausdorff) "
+            f"{_number(metrics['deviation_max'])} {unit}"
+        )
+    return "\n".join(lines)
+
+
+def quality_command(
+    mesh_path: Annotated[Path, typer.Argument(metavar="MESH", help="Triangle mesh file.")],
+    json_out: Annotated[
+        Path, typer.Option("--json", help="Write the report here as JSON (numbers in mesh unit).")
+    ],
+    reference: Annotated[
+        Path | None,
+        typer.Option(
+            "--reference",
+            help="Ground-truth point cloud or mesh in the mesh's unit: adds deviation_rms, "
+            "deviation_mean, deviation_max (Hausdorff) in that unit.",
+        ),
+    ] = None,
+    angle_threshold: Annotated[
+        float,
+        typer.Option(
+            "--angle-threshold",
+            min=0.0,
+            max=60.0,
+            help="Seed 003 eq. 14 minimum-angle threshold, degrees (default 30 = pi/6).",
+        ),
+    ] = 30.0,
+    bins: Annotated[
+        int, typer.Option("--bins", min=1, help="Histogram bins of the deviation.")
+    ] = 20,
+) -> None:
+    """Mesh quality report: seed 003 Table II and eq. 14 reliability, topology, deviation."""
+    from meshwright.report.metrics import write_metrics
+    from meshwright.surface.quality import mesh_quality
+
+    mesh = _load_mesh(mesh_path)
+    ref = None if reference is None else _load_reference(reference)
+    report = mesh_quality(
+        mesh, angle_threshold=math.radians(angle_threshold), reference=ref, deviation_bins=bins
+    )
+    metrics = {"file": str(mesh_path), **report.to_metrics()}
+    if reference is not None:
+        metrics["reference"] = str(reference)
+    json_out.parent.mkdir(parents=True, exist_ok=True)
+    write_metrics(metrics, json_out)
+    typer.echo(format_quality(metrics))
+    typer.echo(f"wrote {json_out}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the top-level ``quality`` command to ``app``."""
+    app.command("quality")(quality_command)

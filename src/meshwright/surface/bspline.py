@@ -1,0 +1,574 @@
+"""Tensor-product B-spline / NURBS surfaces: knots, basis functions, evaluation, sampling, JSON.
+
+Seed 004 (section 4, eq. 6-8) defines the surface
+
+    S(u, v) = sum_ij N_i,p(u) N_j,q(v) W_ij D_ij / sum_ij N_i,p(u) N_j,q(v) W_ij
+
+with B-spline basis functions ``N`` of degrees ``(p, q)`` over non-decreasing knot vectors
+``U``, ``V``, control points ``D`` (the control net) and positive weights ``W``. With all
+weights equal it is a plain (polynomial) B-spline surface.
+
+The basis values come from :meth:`scipy.interpolate.BSpline.design_matrix` (sparse, ``p + 1``
+non-zeros a row), never from Cox-de Boor loops in Python. Hand-written here, because no library
+offers them on scipy's sparse basis: the first-derivative basis (the standard recurrence
+``N'_i,p = p/(t_i+p - t_i) N_i,p-1 - p/(t_i+p+1 - t_i+1) N_i+1,p-1``, vectorised on the
+degree ``p - 1`` design matrix), the row-wise tensor product of the two directions, and the
+rational quotient rule; and the JSON layout of a surface (floats written with ``repr``, so a
+round trip is exact). geomdl does the same evaluation in pure Python (slow for large grids).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from meshwright.core.atomic import write_text_atomic
+from meshwright.core.checks import check_array, frozen
+from meshwright.core.errors import FormatError, ValidationError
+from meshwright.core.mesh import Mesh
+
+__all__ = [
+    "JSON_FORMAT",
+    "MAX_DEGREE",
+    "NurbsSurface",
+    "TensorBasis",
+    "averaging_knots",
+    "basis_functions",
+    "basis_matrix",
+    "check_degree",
+    "check_knots",
+    "clamped_uniform_knots",
+    "evaluate",
+    "evaluate_derivatives",
+    "read_surface_json",
+    "sample_mesh",
+    "surface_from_dict",
+    "surface_from_json",
+    "surface_to_dict",
+    "surface_to_json",
+    "tensor_basis",
+    "write_surface_json",
+]
+
+# Highest supported degree in each direction (CAD systems stop at 7-11; 9 keeps the basis dense
+# rows small and the design matrices well conditioned).
+MAX_DEGREE = 9
+JSON_FORMAT = "meshwright.nurbs_surface"
+
+
+def check_degree(degree: Any, name: str = "degree") -> int:
+    """Check a spline degree: an integer in ``1 .. MAX_DEGREE``; return it as ``int``."""
+    if isinstance(degree, bool) or not isinstance(degree, int | np.integer):
+        raise ValidationError(f"`{name}` must be an integer 1..{MAX_DEGREE}, got {degree!r}")
+    if not 1 <= int(degree) <= MAX_DEGREE:
+        raise ValidationError(f"`{name}` must be in 1..{MAX_DEGREE}, got {int(degree)}")
+    return int(degree)
+
+
+def check_knots(knots: Any, degree: int, n_control: int, name: str = "knots") -> np.ndarray:
+    """Validate a knot vector for ``n_control`` basis functions of degree ``degree``.
+
+    Args:
+        knots: (n_control + degree + 1,) float64, non-decreasing, finite (parameter units).
+        degree: spline degree p (already checked).
+        n_control: number of control points in this direction, >= p + 1.
+
+    Returns:
+        read-only (n_control + degree + 1,) float64 knots.
+
+    Raises:
+        ValidationError: wrong length, decreasing knots, an empty domain, or an interior knot
+            repeated more than p times (the basis would be discontinuous there).
+    """
+    if n_control < degree + 1:
+        raise ValidationError(
+            f"degree {degree} needs at least {degree + 1} control points in a direction, "
+            f"got {n_control}"
+        )
+    t = check_array(knots, name, shape=(n_control + degree + 1,), dtype=np.float64)
+    if np.any(np.diff(t) < 0):
+        raise ValidationError(f"`{name}` must be non-decreasing, got {t.tolist()}")
+    lo, hi = t[degree], t[n_control]
+    if not hi > lo:
+        raise ValidationError(f"`{name}` gives an empty domain [{lo}, {hi}]")
+    interior = t[degree + 1 : n_control]
+    if interior.size:
+        _, counts = np.unique(interior, return_counts=True)
+        if counts.max() > degree:
+            raise ValidationError(
+                f"`{name}` repeats an interior knot {counts.max()} times; at most {degree} "
+                "(the degree) keeps the surface continuous"
+            )
+    return t
+
+
+def clamped_uniform_knots(n_control: int, degree: int) -> np.ndarray:
+    """Clamped knot vector on [0, 1] with uniformly spaced interior knots.
+
+    Args:
+        n_control: number of control points n >= degree + 1.
+        degree: spline degree p.
+
+    Returns:
+        (n + p + 1,) float64: p + 1 zeros, n - p - 1 uniform interior knots, p + 1 ones.
+
+    Example:
+        >>> clamped_uniform_knots(5, 2).tolist()
+        [0.0, 0.0, 0.0, 0.3333333333333333, 0.6666666666666666, 1.0, 1.0, 1.0]
+    """
+    p = check_degree(degree)
+    if n_control < p + 1:
+        raise ValidationError(f"degree {p} needs at least {p + 1} control points, got {n_control}")
+    inner = np.linspace(0.0, 1.0, n_control - p + 1)[1:-1]
+    return np.concatenate([np.zeros(p + 1), inner, np.ones(p + 1)])
+
+
+def averaging_knots(params: Any, n_control: int, degree: int) -> np.ndarray:
+    """Clamped knots placed by the data parameters (Piegl & Tiller, The NURBS Book, eq. 9.68-9.69).
+
+    Every knot span then holds data, so the least-squares system is non-singular (the
+    Schoenberg-Whitney condition) whenever there are at least ``n_control`` distinct parameters.
+
+    Args:
+        params: (m,) float64 data parameters in [0, 1] (any order; duplicates allowed).
+        n_control: number of control points n, 1 + degree <= n <= number of distinct params.
+        degree: spline degree p.
+
+    Returns:
+        (n + p + 1,) float64 knots on [0, 1].
+    """
+    p = check_degree(degree)
+    u = np.unique(check_array(params, "params", shape=(None,), dtype=np.float64))
+    if n_control < p + 1:
+        raise ValidationError(f"degree {p} needs at least {p + 1} control points, got {n_control}")
+    if len(u) < n_control:
+        raise ValidationError(
+            f"{n_control} control points need at least {n_control} distinct parameters, "
+            f"got {len(u)}"
+        )
+    m = len(u) - 1
+    n = n_control - 1
+    d = (m + 1) / (n - p + 1)
+    j = np.arange(1, n - p + 1)
+    i = np.floor(j * d).astype(np.int64)
+    alpha = j * d - i
+    inner = (1.0 - alpha) * u[i - 1] + alpha * u[i]
+    return np.concatenate([np.full(p + 1, u[0]), inner, np.full(p + 1, u[-1])])
+
+
+def _span_basis(knots: np.ndarray, degree: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, p + 1) values and (N,) first column index, from scipy's sparse design matrix."""
+    B = BSpline.design_matrix(x, knots, degree)
+    k1 = degree + 1
+    if B.nnz != len(x) * k1:  # pragma: no cover - scipy always stores p + 1 entries a row
+        raise ValidationError("unexpected sparsity pattern from scipy's design_matrix")
+    return B.data.reshape(-1, k1), B.indices.reshape(-1, k1)[:, 0].astype(np.int64)
+
+
+def _check_params(x: Any, knots: np.ndarray, degree: int, name: str) -> np.ndarray:
+    xs = check_array(x, name, shape=(None,), dtype=np.float64)
+    lo, hi = knots[degree], knots[len(knots) - degree - 1]
+    if xs.size and (xs.min() < lo or xs.max() > hi):
+        raise ValidationError(
+            f"`{name}` must lie in the knot domain [{lo}, {hi}], got [{xs.min()}, {xs.max()}]"
+        )
+    return xs
+
+
+def basis_functions(
+    knots: Any, degree: int, x: Any, *, derivative: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Non-zero B-spline basis values (and first derivatives) at parameters ``x``.
+
+    Args:
+        knots: (n + p + 1,) float64 non-decreasing knot vector.
+        degree: spline degree p (1 .. MAX_DEGREE).
+        x: (N,) float64 parameters inside the domain ``[knots[p], knots[n]]``.
+        derivative: also return dN/dx.
+
+    Returns:
+        ``(values, first, d_values)``: (N, p + 1) float64 basis values of the functions
+        ``first[k] .. first[k] + p`` at ``x[k]``; (N,) int64 ``first``; (N, p + 1) float64
+        derivatives (per parameter unit) or None.
+    """
+    p = check_degree(degree)
+    t = check_array(knots, "knots", shape=(None,), dtype=np.float64)
+    check_knots(t, p, len(t) - p - 1)
+    xs = _check_params(x, t, p, "x")
+    values, first = _span_basis(t, p, xs)
+    if not derivative:
+        return values, first, None
+    # Degree p - 1 basis on t[1:-1]: its function m is N_(m+1),p-1 on t; in span s its non-zero
+    # columns are s - p .. s - 1, i.e. the value row's columns shifted by one.
+    low, first_low = _span_basis(t[1:-1], p - 1, xs)
+    if not np.array_equal(first_low, first):  # pragma: no cover - same spans by construction
+        raise ValidationError("inconsistent knot spans between degrees p and p - 1")
+    j = first[:, None] + np.arange(p + 1)[None, :]  # global index of each value column
+    den1 = t[j + p] - t[j]
+    den2 = t[j + p + 1] - t[j + 1]
+    c1 = np.divide(p, den1, out=np.zeros_like(den1), where=den1 > 0)
+    c2 = np.divide(p, den2, out=np.zeros_like(den2), where=den2 > 0)
+    d = np.zeros_like(values)
+    d[:, 1:] += c1[:, 1:] * low
+    d[:, :-1] -= c2[:, :-1] * low
+    return values, first, d
+
+
+def basis_matrix(knots: Any, degree: int, x: Any, *, derivative: int = 0) -> Any:
+    """Sparse (N, n) basis matrix ``B[k, i] = N_i,p(x_k)`` (or its first derivative).
+
+    Args:
+        knots: (n + p + 1,) float64 knot vector. degree: p. x: (N,) float64 parameters.
+        derivative: 0 for values, 1 for first derivatives.
+
+    Returns:
+        ``scipy.sparse.csr_array`` of shape (N, n), float64.
+    """
+    import scipy.sparse as sp
+
+    if derivative not in (0, 1):
+        raise ValidationError(f"`derivative` must be 0 or 1, got {derivative!r}")
+    t = check_array(knots, "knots", shape=(None,), dtype=np.float64)
+    values, first, d = basis_functions(t, degree, x, derivative=derivative == 1)
+    data = values if d is None else d
+    n, k1 = len(t) - degree - 1, data.shape[1]
+    rows = np.repeat(np.arange(len(first)), k1)
+    cols = (first[:, None] + np.arange(k1)).ravel()
+    return sp.csr_array((data.ravel(), (rows, cols)), shape=(len(first), n))
+
+
+@dataclass(frozen=True, eq=False)
+class NurbsSurface:
+    """A tensor-product NURBS surface (seed 004, eq. 6).
+
+    Attributes:
+        control_points: (nu, nv, 3) float64 control net D_ij, in ``unit``.
+        weights: (nu, nv) float64 positive weights W_ij (all ones: a polynomial B-spline).
+        knots_u: (nu + degree_u + 1,) float64 non-decreasing knot vector U.
+        knots_v: (nv + degree_v + 1,) float64 non-decreasing knot vector V.
+        degree_u, degree_v: degrees p, q in 1 .. MAX_DEGREE.
+        unit: length unit of the control points, or None.
+    """
+
+    control_points: np.ndarray
+    weights: np.ndarray
+    knots_u: np.ndarray
+    knots_v: np.ndarray
+    degree_u: int = 3
+    degree_v: int = 3
+    unit: str | None = None
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        p = check_degree(self.degree_u, "degree_u")
+        q = check_degree(self.degree_v, "degree_v")
+        P = check_array(self.control_points, "control_points", shape=(None, None, 3), dtype=float)
+        nu, nv = P.shape[:2]
+        W = check_array(self.weights, "weights", shape=(nu, nv), dtype=np.float64)
+        if W.size and W.min() <= 0:
+            raise ValidationError(f"`weights` must be > 0, got a minimum of {W.min()}")
+        set_(self, "degree_u", p)
+        set_(self, "degree_v", q)
+        set_(self, "control_points", P)
+        set_(self, "weights", W)
+        set_(self, "knots_u", check_knots(self.knots_u, p, nu, "knots_u"))
+        set_(self, "knots_v", check_knots(self.knots_v, q, nv, "knots_v"))
+
+    @classmethod
+    def bspline(
+        cls,
+        control_points: Any,
+        *,
+        degree: tuple[int, int] = (3, 3),
+        knots: tuple[Any, Any] | None = None,
+        unit: str | None = None,
+    ) -> NurbsSurface:
+        """A polynomial B-spline surface (weights 1); clamped uniform knots unless given."""
+        P = check_array(control_points, "control_points", shape=(None, None, 3), dtype=float)
+        nu, nv = P.shape[:2]
+        p, q = check_degree(degree[0], "degree_u"), check_degree(degree[1], "degree_v")
+        ku, kv = (
+            (clamped_uniform_knots(nu, p), clamped_uniform_knots(nv, q)) if knots is None else knots
+        )
+        return cls(P, np.ones((nu, nv)), ku, kv, p, q, unit)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(nu, nv): control points in the u and v directions."""
+        return int(self.control_points.shape[0]), int(self.control_points.shape[1])
+
+    @property
+    def domain(self) -> np.ndarray:
+        """(2, 2) float64 ``[[u_min, u_max], [v_min, v_max]]`` parameter domain."""
+        nu, nv = self.shape
+        p, q = self.degree_u, self.degree_v
+        return np.array(
+            [[self.knots_u[p], self.knots_u[nu]], [self.knots_v[q], self.knots_v[nv]]],
+            dtype=np.float64,
+        )
+
+    @property
+    def is_rational(self) -> bool:
+        """Whether the weights differ (a true NURBS rather than a B-spline)."""
+        return bool(np.ptp(self.weights) > 0)
+
+    def homogeneous(self) -> np.ndarray:
+        """(nu * nv, 4) float64 weighted control points ``(W D, W)``, row-major (i, j)."""
+        w = self.weights.reshape(-1, 1)
+        return np.hstack([self.control_points.reshape(-1, 3) * w, w])
+
+    def __repr__(self) -> str:
+        nu, nv = self.shape
+        kind = "NURBS" if self.is_rational else "B-spline"
+        unit = f", unit={self.unit!r}" if self.unit else ""
+        return (
+            f"NurbsSurface({kind}, degree=({self.degree_u}, {self.degree_v}), "
+            f"control=({nu}, {nv}){unit})"
+        )
+
+
+@dataclass(frozen=True)
+class TensorBasis:
+    """Non-zero tensor-product basis terms at N parameter pairs (K = (p + 1)(q + 1) a point).
+
+    Attributes:
+        index: (N, K) int64 flat control point index ``i * nv + j``.
+        values: (N, K) float64 ``N_i(u) N_j(v)``.
+        du, dv: (N, K) float64 partial derivatives of ``values``, or None.
+    """
+
+    index: np.ndarray
+    values: np.ndarray
+    du: np.ndarray | None = None
+    dv: np.ndarray | None = None
+
+
+def tensor_basis(
+    knots_u: Any,
+    degree_u: int,
+    knots_v: Any,
+    degree_v: int,
+    uv: Any,
+    *,
+    derivatives: bool = False,
+) -> TensorBasis:
+    """Row-wise tensor product of the u and v bases at the parameter pairs ``uv``.
+
+    Args:
+        knots_u, knots_v: knot vectors; degree_u, degree_v: degrees.
+        uv: (N, 2) float64 parameter pairs inside the domain.
+        derivatives: also return the u and v partial derivatives.
+
+    Returns:
+        :class:`TensorBasis`; flat indices use ``nv = len(knots_v) - degree_v - 1``.
+    """
+    pts = check_array(uv, "uv", shape=(None, 2), dtype=np.float64)
+    bu, fu, dbu = basis_functions(knots_u, degree_u, pts[:, 0], derivative=derivatives)
+    bv, fv, dbv = basis_functions(knots_v, degree_v, pts[:, 1], derivative=derivatives)
+    nv = len(np.asarray(knots_v)) - degree_v - 1
+    iu = fu[:, None] + np.arange(degree_u + 1)
+    iv = fv[:, None] + np.arange(degree_v + 1)
+    n = len(pts)
+    index = (iu[:, :, None] * nv + iv[:, None, :]).reshape(n, -1)
+    values = (bu[:, :, None] * bv[:, None, :]).reshape(n, -1)
+    if not derivatives or dbu is None or dbv is None:
+        return TensorBasis(frozen(index), frozen(values))
+    du = (dbu[:, :, None] * bv[:, None, :]).reshape(n, -1)
+    dv = (bu[:, :, None] * dbv[:, None, :]).reshape(n, -1)
+    return TensorBasis(frozen(index), frozen(values), frozen(du), frozen(dv))
+
+
+def _basis(surface: NurbsSurface, uv: Any, derivatives: bool) -> TensorBasis:
+    return tensor_basis(
+        surface.knots_u,
+        surface.degree_u,
+        surface.knots_v,
+        surface.degree_v,
+        uv,
+        derivatives=derivatives,
+    )
+
+
+def _combine(Pw: np.ndarray, index: np.ndarray, coef: np.ndarray) -> np.ndarray:
+    return np.einsum("nk,nkc->nc", coef, Pw[index], optimize=False)
+
+
+def evaluate(surface: NurbsSurface, uv: Any) -> np.ndarray:
+    """Points S(u, v) of the surface (seed 004, eq. 6).
+
+    Args:
+        surface: the NURBS surface.
+        uv: (N, 2) float64 parameter pairs inside ``surface.domain``.
+
+    Returns:
+        (N, 3) float64 points in ``surface.unit``.
+    """
+    tb = _basis(surface, uv, False)
+    H = _combine(surface.homogeneous(), tb.index, tb.values)
+    return H[:, :3] / H[:, 3:]
+
+
+def evaluate_derivatives(
+    surface: NurbsSurface, uv: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points and first partial derivatives of the surface (rational quotient rule).
+
+    Args:
+        surface: the NURBS surface.
+        uv: (N, 2) float64 parameter pairs inside ``surface.domain``.
+
+    Returns:
+        ``(S, S_u, S_v)``: three (N, 3) float64 arrays; ``S`` in ``surface.unit``, the
+        derivatives in unit per parameter unit.
+    """
+    tb = _basis(surface, uv, True)
+    assert tb.du is not None and tb.dv is not None
+    Pw = surface.homogeneous()
+    H = _combine(Pw, tb.index, tb.values)
+    Hu = _combine(Pw, tb.index, tb.du)
+    Hv = _combine(Pw, tb.index, tb.dv)
+    W = H[:, 3:]
+    S = H[:, :3] / W
+    Su = (Hu[:, :3] - Hu[:, 3:] * S) / W
+    Sv = (Hv[:, :3] - Hv[:, 3:] * S) / W
+    return S, Su, Sv
+
+
+# --------------------------------------------------------------------------- sampling
+
+
+def sample_mesh(surface: NurbsSurface, nu: int = 50, nv: int = 50) -> Mesh:
+    """Triangulate the surface on a regular ``nu x nv`` parameter grid.
+
+    Args:
+        surface: the surface. nu, nv: samples along u and v (each >= 2).
+
+    Returns:
+        Mesh of ``nu * nv`` vertices (in ``surface.unit``) and ``2 (nu - 1)(nv - 1)`` faces,
+        oriented along ``S_u x S_v``; vertex normals from that cross product (zero where it
+        vanishes); vertex attribute ``uv`` ((n, 2) float64 parameters).
+    """
+    for name, value in (("nu", nu), ("nv", nv)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 2:
+            raise ValidationError(f"`{name}` must be an int >= 2, got {value!r}")
+    dom = surface.domain
+    u = np.linspace(dom[0, 0], dom[0, 1], nu)
+    v = np.linspace(dom[1, 0], dom[1, 1], nv)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    uv = np.column_stack([uu.ravel(), vv.ravel()])
+    S, Su, Sv = evaluate_derivatives(surface, uv)
+    nrm = np.cross(Su, Sv)
+    length = np.linalg.norm(nrm, axis=1, keepdims=True)
+    nrm = np.divide(nrm, length, out=np.zeros_like(nrm), where=length > 0)
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[:-1, 1:].ravel(), idx[1:, 1:].ravel()
+    faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([b, d, c])])
+    return Mesh(S, faces, vertex_normals=nrm, vertex_attributes={"uv": uv}, unit=surface.unit)
+
+
+# --------------------------------------------------------------------------- JSON exchange
+
+
+def surface_to_dict(surface: NurbsSurface) -> dict[str, Any]:
+    """Plain-JSON dict: format tag, degrees, counts, knots, control points, weights, unit."""
+    nu, nv = surface.shape
+    return {
+        "format": JSON_FORMAT,
+        "version": 1,
+        "degree": [surface.degree_u, surface.degree_v],
+        "n_control": [nu, nv],
+        "knots_u": surface.knots_u.tolist(),
+        "knots_v": surface.knots_v.tolist(),
+        "control_points": surface.control_points.tolist(),
+        "weights": surface.weights.tolist(),
+        "unit": surface.unit,
+    }
+
+
+def surface_from_dict(obj: Any, *, path: str | os.PathLike[str] | None = None) -> NurbsSurface:
+    """Rebuild a surface from :func:`surface_to_dict` output.
+
+    Raises:
+        FormatError: (with ``path``) a missing key, wrong format tag or inconsistent arrays.
+    """
+    if not isinstance(obj, Mapping):
+        raise FormatError(
+            f"a NURBS surface must be a JSON object, got {type(obj).__name__}", path=path
+        )
+    if obj.get("format") != JSON_FORMAT:
+        raise FormatError(
+            f"not a meshwright NURBS surface (format {obj.get('format')!r}, expected "
+            f"{JSON_FORMAT!r})",
+            path=path,
+        )
+    missing = [
+        k for k in ("degree", "knots_u", "knots_v", "control_points", "weights") if k not in obj
+    ]
+    if missing:
+        raise FormatError(f"NURBS surface misses the keys {missing}", path=path)
+    unit = obj.get("unit")
+    if unit is not None and not isinstance(unit, str):
+        raise FormatError(f"`unit` must be a string or null, got {unit!r}", path=path)
+    try:
+        degree = obj["degree"]
+        if not isinstance(degree, list) or len(degree) != 2:
+            raise ValidationError(f"`degree` must be a list [p, q], got {degree!r}")
+        return NurbsSurface(
+            np.asarray(obj["control_points"], dtype=np.float64),
+            np.asarray(obj["weights"], dtype=np.float64),
+            np.asarray(obj["knots_u"], dtype=np.float64),
+            np.asarray(obj["knots_v"], dtype=np.float64),
+            degree[0],
+            degree[1],
+            unit,
+        )
+    except (ValidationError, ValueError, TypeError) as exc:
+        raise FormatError(f"invalid NURBS surface: {exc}", path=path) from None
+
+
+def surface_to_json(surface: NurbsSurface) -> str:
+    """JSON text of the surface; floats are written with ``repr`` so the round trip is exact."""
+    return json.dumps(surface_to_dict(surface), indent=1, allow_nan=False) + "\n"
+
+
+def surface_from_json(text: str, *, path: str | os.PathLike[str] | None = None) -> NurbsSurface:
+    """Parse :func:`surface_to_json` text (FormatError naming ``path`` on bad input)."""
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise FormatError(
+            f"NURBS surface is not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})",
+            path=path,
+        ) from None
+    return surface_from_dict(obj, path=path)
+
+
+def write_surface_json(surface: NurbsSurface, path: str | os.PathLike[str]) -> Path:
+    """Write the surface as JSON to ``path`` atomically; return the path."""
+    target = Path(path)
+    write_text_atomic(target, surface_to_json(surface))
+    return target
+
+
+def read_surface_json(path: str | os.PathLike[str]) -> NurbsSurface:
+    """Read a surface written by :func:`write_surface_json`.
+
+    Raises:
+        FormatError: missing or unreadable file, invalid JSON or an invalid surface.
+    """
+    source = Path(path)
+    try:
+        text = source.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FormatError("no such NURBS surface file", path=source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FormatError(f"cannot read NURBS surface file: {exc}", path=source) from None
+    return surface_from_json(text, path=source)

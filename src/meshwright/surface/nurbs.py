@@ -1,0 +1,857 @@
+"""NURBS surface fitting (seed 004, section 4, eq. 9-15).
+
+Sampling to a mesh and the JSON exchange live in :mod:`meshwright.surface.bspline` beside the
+surface class and are re-exported here (``sample_mesh``, ``surface_to_json``, ...).
+
+The fit follows seed 004 in three steps:
+
+1. **Parameterisation** of the data: a grid of points ``(r, c, 3)`` gets averaged chord-length
+   parameters (Piegl & Tiller, The NURBS Book, alg. 9.3); a mesh carrying the vertex attribute
+   ``grid_index`` ((n, 2) int64 row, column, e.g. a nodal grid mesh) gets its (i, j) grid scaled
+   to [0, 1]²; any other cloud is projected onto its least-squares (PCA) plane and the two
+   in-plane coordinates are scaled to [0, 1]².
+2. **Linear least squares** for the control points with all weights 1 (a B-spline), knots by
+   averaging (every span holds data, Piegl & Tiller eq. 9.68-9.69) or uniform. The normal
+   equations are sparse (each point touches ``(p + 1)(q + 1)`` control points) and are solved by
+   ``scipy.sparse.linalg.splu``.
+3. **Levenberg-Marquardt** (``scipy.optimize.least_squares``, trust-region ``trf`` with a sparse
+   Jacobian and ``lsmr``) over eq. 9: control points D, weights W and the interior knots T,
+   with parameter correction inside every evaluation (each (u_k, v_k) moved to its foot point
+   by a vectorised Gauss-Newton step, the Jacobian projected onto the normal there, so LM
+   minimises orthogonal distances). The Jacobian is analytic for D and W, forward differences
+   for the knots. A joint LM with two unknowns per point was tried first: its sparse solves
+   needed thousands of ``lsmr`` iterations a step; alternating fits and corrections (Hoschek)
+   converged only linearly (a NURBS arc: RMS 2e-3 R after 100 iterations, against 1e-6 R here).
+   As in the seed, interior knots stay ordered through the penalty of eq. 13-15,
+   ``alpha R(x)`` with ``R(x) = -x³`` for ``x <= 0`` (here one extra residual row per knot gap,
+   ``x`` = gap minus a minimum gap, ``alpha = 1e10``). Weights are kept positive by a hard lower
+   bound (``trf`` bounds: better conditioned than the seed's penalty), parameters by bounds on
+   the domain.
+
+The LM runs with OpenBLAS limited to one thread (``threadpoolctl``): on this 2-core, shared
+machine its worker threads made scipy's trust-region solves 10-25x slower.
+
+Residuals are the distances ``|S(u_k, v_k) - M_k|`` of eq. 9; with parameter correction they
+approach the orthogonal distances to the surface.
+
+Hand-written: the parameterisations, the knot placement, the sparse Jacobian and the penalty
+rows (no maintained Python library fits NURBS this way; geomdl's ``approximate_surface`` is a
+pure-Python B-spline least squares on a full grid only, without weights, knots or LM).
+
+CAD exchange: IGES/STEP are not written. geomdl exports json/obj/stl/off/vtk only, pythonocc is
+not on PyPI and steputils is unmaintained; the one maintained writer, ``cadquery-ocp`` (the
+OpenCASCADE kernel, several hundred MB), is too heavy a dependency for one export. The control
+net, weights and knots are exchanged as JSON (:func:`surface_to_json`) and as a sampled mesh.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import least_squares
+from scipy.sparse.linalg import splu
+from threadpoolctl import threadpool_limits
+
+from meshwright.core.checks import check_array, frozen
+from meshwright.core.errors import (
+    DegenerateGeometryError,
+    TooFewPointsError,
+    ValidationError,
+)
+from meshwright.core.mesh import Mesh
+from meshwright.core.pointcloud import PointCloud
+from meshwright.surface.bspline import (
+    JSON_FORMAT,
+    NurbsSurface,
+    averaging_knots,
+    check_degree,
+    clamped_uniform_knots,
+    evaluate,
+    evaluate_derivatives,
+    read_surface_json,
+    sample_mesh,
+    surface_from_dict,
+    surface_from_json,
+    surface_to_dict,
+    surface_to_json,
+    tensor_basis,
+    write_surface_json,
+)
+
+__all__ = [
+    "JSON_FORMAT",
+    "NurbsFit",
+    "NurbsOptimization",
+    "fit_bspline",
+    "fit_nurbs",
+    "optimize_nurbs",
+    "parameterize_grid",
+    "parameterize_plane",
+    "project_points",
+    "read_surface_json",
+    "sample_mesh",
+    "surface_from_dict",
+    "surface_from_json",
+    "surface_residuals",
+    "surface_to_dict",
+    "surface_to_json",
+    "write_surface_json",
+]
+
+# Seed 004, eq. 14: "alpha is a very large positive number (~1e10)".
+KNOT_PENALTY = 1e10
+# Relative regularisation tried when the plain least squares is singular (empty knot spans).
+AUTO_SMOOTHING = 1e-6
+TANGENT_WEIGHT = 0.1
+
+
+# --------------------------------------------------------------------------- parameterisation
+
+
+def parameterize_grid(grid: Any, *, method: str = "chord") -> tuple[np.ndarray, np.ndarray]:
+    """Parameters of a grid of points: averaged chord length or uniform (alg. 9.3).
+
+    Args:
+        grid: (r, c, 3) float64 points, row i / column j, r, c >= 2, any length unit.
+        method: ``"chord"`` (chord lengths along each column / row, averaged) or ``"uniform"``.
+
+    Returns:
+        ``(u, v)``: (r,) and (c,) float64 increasing parameters from 0 to 1.
+
+    Raises:
+        DegenerateGeometryError: all rows (or columns) coincide.
+    """
+    G = check_array(grid, "grid", shape=(None, None, 3), dtype=np.float64)
+    r, c = G.shape[:2]
+    if r < 2 or c < 2:
+        raise TooFewPointsError(f"a grid needs at least 2 x 2 points, got {r} x {c}")
+    if method == "uniform":
+        return np.linspace(0.0, 1.0, r), np.linspace(0.0, 1.0, c)
+    if method != "chord":
+        raise ValidationError(f"`method` must be 'chord' or 'uniform', got {method!r}")
+
+    def along(a: np.ndarray, name: str) -> np.ndarray:  # a: (k, l, 3), parameters along k
+        d = np.linalg.norm(np.diff(a, axis=0), axis=2)  # (k - 1, l)
+        total = d.sum(axis=0)
+        ok = total > 0
+        if not ok.any():
+            raise DegenerateGeometryError(f"all grid {name} coincide: no chord-length parameters")
+        cum = np.vstack([np.zeros((1, int(ok.sum()))), np.cumsum(d[:, ok], axis=0) / total[ok]])
+        t = cum.mean(axis=1)
+        t[-1] = 1.0
+        if np.any(np.diff(t) <= 0):
+            raise DegenerateGeometryError(f"two grid {name} coincide everywhere")
+        return t
+
+    return along(G, "rows"), along(G.transpose(1, 0, 2), "columns")
+
+
+def parameterize_plane(points: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Project points onto their least-squares plane and scale the in-plane coordinates to [0, 1].
+
+    Args:
+        points: (n, 3) float64, any length unit, n >= 3.
+
+    Returns:
+        ``(uv, frame)``: (n, 2) float64 parameters in [0, 1]² and the (3, 3) float64 frame
+        (rows: in-plane axes e1, e2 and the plane normal; e1 along the largest spread).
+
+    Raises:
+        TooFewPointsError: fewer than 3 points. DegenerateGeometryError: collinear points.
+    """
+    P = check_array(points, "points", shape=(None, 3), dtype=np.float64)
+    if len(P) < 3:
+        raise TooFewPointsError(f"a plane parameterisation needs 3 points, got {len(P)}")
+    d = P - P.mean(axis=0)
+    evals, evecs = np.linalg.eigh(np.einsum("ni,nj->ij", d, d, optimize=False))
+    frame = evecs[:, ::-1].T.copy()  # largest spread first
+    if np.linalg.det(frame) < 0:
+        frame[2] *= -1
+    if evals[1] <= 1e-14 * max(evals[2], np.finfo(float).tiny):
+        raise DegenerateGeometryError(
+            "the points are collinear: no plane to parameterise them over"
+        )
+    xy = np.einsum("ni,ji->nj", d, frame[:2], optimize=False)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    return (xy - lo) / (hi - lo), frame
+
+
+# --------------------------------------------------------------------------- linear fit
+
+
+def _design(surface_or_knots: tuple[np.ndarray, int, np.ndarray, int], uv: np.ndarray) -> Any:
+    ku, p, kv, q = surface_or_knots
+    tb = tensor_basis(ku, p, kv, q, uv)
+    n, k = tb.index.shape
+    nc = (len(ku) - p - 1) * (len(kv) - q - 1)
+    rows = np.repeat(np.arange(n), k)
+    return sp.csr_array((tb.values.ravel(), (rows, tb.index.ravel())), shape=(n, nc))
+
+
+def _second_differences(nu: int, nv: int) -> Any:
+    def d2(n: int) -> Any:
+        if n < 3:
+            return sp.csr_array((0, n))
+        return sp.diags_array([1.0, -2.0, 1.0], offsets=[0, 1, 2], shape=(n - 2, n))
+
+    return sp.vstack([sp.kron(d2(nu), sp.eye_array(nv)), sp.kron(sp.eye_array(nu), d2(nv))]).tocsr()
+
+
+def _degrees(degree: int | tuple[int, int]) -> tuple[int, int]:
+    if isinstance(degree, tuple | list):
+        if len(degree) != 2:
+            raise ValidationError(f"`degree` must be an int or a pair (p, q), got {degree!r}")
+        return check_degree(degree[0], "degree"), check_degree(degree[1], "degree")
+    p = check_degree(degree, "degree")
+    return p, p
+
+
+def _pair(value: int | tuple[int, int], name: str) -> tuple[int, int]:
+    pair = tuple(value) if isinstance(value, tuple | list) else (value, value)
+    if len(pair) != 2 or any(
+        isinstance(v, bool) or not isinstance(v, int | np.integer) for v in pair
+    ):
+        raise ValidationError(f"`{name}` must be an int or a pair of ints, got {value!r}")
+    return int(pair[0]), int(pair[1])
+
+
+def fit_bspline(
+    points: Any,
+    uv: Any,
+    *,
+    degree: int | tuple[int, int] = 3,
+    n_control: int | tuple[int, int] = 8,
+    knots: str | tuple[Any, Any] = "averaging",
+    smoothing: float = 0.0,
+    unit: str | None = None,
+) -> NurbsSurface:
+    """Linear least-squares B-spline surface (weights 1) through points with given parameters.
+
+    Minimises ``sum_k |S(u_k, v_k) - M_k|²`` (+ ``smoothing`` times the squared second
+    differences of the control net, scaled by the mean diagonal of the normal matrix).
+
+    Args:
+        points: (n, 3) float64 data points M_k, in ``unit``.
+        uv: (n, 2) float64 data parameters (u_k, v_k).
+        degree: p or (p, q), each 1 .. MAX_DEGREE.
+        n_control: control points per direction, nu or (nu, nv), each >= degree + 1.
+        knots: ``"averaging"`` (data-driven, Piegl & Tiller 9.68), ``"uniform"`` (clamped on the
+            parameter range) or a pair of knot vectors.
+        smoothing: relative weight (>= 0, unitless) of the control-net regularisation.
+        unit: length unit stored on the surface.
+
+    Returns:
+        the fitted :class:`NurbsSurface` (all weights 1).
+
+    Raises:
+        TooFewPointsError: fewer points than control points.
+        DegenerateGeometryError: the system is singular (knot spans without data).
+    """
+    M = check_array(points, "points", shape=(None, 3), dtype=np.float64)
+    uvk = check_array(uv, "uv", shape=(len(M), 2), dtype=np.float64)
+    p, q = _degrees(degree)
+    nu, nv = _pair(n_control, "n_control")
+    for n, d in ((nu, p), (nv, q)):
+        if n < d + 1:
+            raise ValidationError(f"degree {d} needs at least {d + 1} control points, got {n}")
+    if len(M) < nu * nv:
+        raise TooFewPointsError(
+            f"a {nu} x {nv} control net needs at least {nu * nv} points, got {len(M)}"
+        )
+    if not (math.isfinite(smoothing) and smoothing >= 0):
+        raise ValidationError(f"`smoothing` must be a finite number >= 0, got {smoothing!r}")
+    if isinstance(knots, str):
+        if knots == "averaging":
+            ku, kv = averaging_knots(uvk[:, 0], nu, p), averaging_knots(uvk[:, 1], nv, q)
+        elif knots == "uniform":
+            lo, hi = uvk.min(axis=0), uvk.max(axis=0)
+            if np.any(hi <= lo):
+                raise DegenerateGeometryError("the parameters span no area (all u or v equal)")
+            ku = lo[0] + (hi[0] - lo[0]) * clamped_uniform_knots(nu, p)
+            kv = lo[1] + (hi[1] - lo[1]) * clamped_uniform_knots(nv, q)
+        else:
+            raise ValidationError(
+                f"`knots` must be 'averaging', 'uniform' or a pair of vectors, got {knots!r}"
+            )
+    else:
+        ku, kv = (np.asarray(k, dtype=np.float64) for k in knots)
+    # validate the knots through a provisional surface (also checks the domain)
+    NurbsSurface(np.zeros((nu, nv, 3)), np.ones((nu, nv)), ku, kv, p, q)
+    A = _design((ku, p, kv, q), uvk)
+    N = (A.T @ A).tocsc()
+    rhs = A.T @ M
+    if smoothing > 0:
+        L = _second_differences(nu, nv)
+        N = (N + smoothing * float(N.diagonal().mean()) * (L.T @ L)).tocsc()
+    try:
+        lu = splu(N)
+        ctrl = lu.solve(np.asarray(rhs))
+    except RuntimeError as exc:  # "Factor is exactly singular"
+        raise DegenerateGeometryError(
+            f"the least-squares system for the {nu} x {nv} control net is singular ({exc}): "
+            "some knot spans hold no data; use fewer control points, 'averaging' knots or "
+            "smoothing > 0"
+        ) from None
+    if not np.all(np.isfinite(ctrl)):
+        raise DegenerateGeometryError(
+            "the least-squares system is numerically singular; use fewer control points"
+        )
+    return NurbsSurface(ctrl.reshape(nu, nv, 3), np.ones((nu, nv)), ku, kv, p, q, unit)
+
+
+def surface_residuals(surface: NurbsSurface, points: Any, uv: Any) -> np.ndarray:
+    """(n,) float64 distances ``|S(u_k, v_k) - M_k|`` (eq. 9), in the points' unit."""
+    M = check_array(points, "points", shape=(None, 3), dtype=np.float64)
+    uvk = check_array(uv, "uv", shape=(len(M), 2), dtype=np.float64)
+    return np.linalg.norm(evaluate(surface, uvk) - M, axis=1)
+
+
+# --------------------------------------------------------------------------- Levenberg-Marquardt
+
+
+@dataclass(frozen=True)
+class NurbsOptimization:
+    """Result of :func:`optimize_nurbs`.
+
+    Attributes:
+        surface: optimised surface. uv: (n, 2) float64 corrected parameters.
+        history: cost ``0.5 * sum r²`` (unit²) at the starting parameters, after the first
+            parameter correction, and after every LM iteration.
+        n_iterations: LM iterations.
+        success: whether the last LM call reported convergence. message: its status text.
+    """
+
+    surface: NurbsSurface
+    uv: np.ndarray
+    history: tuple[float, ...]
+    n_iterations: int
+    success: bool
+    message: str
+
+
+def project_points(
+    surface: NurbsSurface, points: Any, uv: Any, *, iterations: int = 10
+) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter correction: move each (u_k, v_k) to the foot point of M_k on the surface.
+
+    Vectorised Gauss-Newton on ``|S(u, v) - M_k|²`` per point, clipped to the domain; a step is
+    kept only where it lowers that point's distance.
+
+    Args:
+        surface: the surface. points: (n, 3) float64 in its unit.
+        uv: (n, 2) float64 starting parameters inside the domain.
+        iterations: Gauss-Newton steps (>= 1).
+
+    Returns:
+        ``(uv, distances)``: (n, 2) float64 corrected parameters and (n,) float64 distances.
+    """
+    M = check_array(points, "points", shape=(None, 3), dtype=np.float64)
+    cur = np.array(check_array(uv, "uv", shape=(len(M), 2), dtype=np.float64))
+    dom = surface.domain
+    cur = np.clip(cur, dom[:, 0], dom[:, 1])
+    S = evaluate(surface, cur)
+    dist = np.linalg.norm(S - M, axis=1)
+    for _ in range(max(1, int(iterations))):
+        S, Su, Sv = evaluate_derivatives(surface, cur)
+        d = S - M
+        g = np.column_stack([np.einsum("ij,ij->i", Su, d), np.einsum("ij,ij->i", Sv, d)])
+        a = np.einsum("ij,ij->i", Su, Su)
+        b = np.einsum("ij,ij->i", Su, Sv)
+        c = np.einsum("ij,ij->i", Sv, Sv)
+        det = a * c - b * b
+        ok = det > 1e-14 * np.maximum(a * c, np.finfo(float).tiny)
+        safe = np.where(ok, det, 1.0)
+        step = -np.column_stack([(c * g[:, 0] - b * g[:, 1]), (a * g[:, 1] - b * g[:, 0])])
+        step = np.where(ok[:, None], step / safe[:, None], 0.0)
+        trial = np.clip(cur + step, dom[:, 0], dom[:, 1])
+        new = np.linalg.norm(evaluate(surface, trial) - M, axis=1)
+        better = new < dist
+        if not better.any():
+            break
+        cur[better] = trial[better]
+        dist[better] = new[better]
+    return frozen(cur), frozen(dist)
+
+
+class _Problem:
+    """Eq. 9 over control points, weights and interior knots (fixed data parameters), with the
+    knot-ordering penalty rows of eq. 13-15."""
+
+    def __init__(
+        self,
+        surface: NurbsSurface,
+        points: np.ndarray,
+        uv: np.ndarray,
+        *,
+        weights: bool,
+        parameters: bool,
+        knots: bool,
+        min_weight: float,
+        min_knot_gap: float,
+        penalty: float,
+    ) -> None:
+        self.s0, self.M, self.uv, self.uv_start = surface, points, uv, uv
+        self.parameters = parameters
+        self._cache: tuple[bytes, np.ndarray, np.ndarray | None] | None = None
+        self.n = len(points)
+        self.nu, self.nv = surface.shape
+        self.nc = self.nu * self.nv
+        self.p, self.q = surface.degree_u, surface.degree_v
+        self.weights, self.knots = weights, knots
+        self.gap, self.alpha = min_knot_gap, penalty
+        self.dom = surface.domain
+        iu = surface.knots_u[self.p + 1 : self.nu]
+        iv = surface.knots_v[self.q + 1 : self.nv]
+        self.n_ku, self.n_kv = (len(iu), len(iv)) if knots else (0, 0)
+        parts: list[np.ndarray] = [surface.control_points.ravel()]
+        lo: list[np.ndarray] = [np.full(3 * self.nc, -np.inf)]
+        hi: list[np.ndarray] = [np.full(3 * self.nc, np.inf)]
+        if weights:  # W_00 stays fixed: scaling all weights leaves S unchanged (a gauge)
+            parts.append(surface.weights.ravel()[1:])
+            lo.append(np.full(self.nc - 1, min_weight))
+            hi.append(np.full(self.nc - 1, np.inf))
+        for c, inner, count in ((0, iu, self.n_ku), (1, iv, self.n_kv)):
+            if count:
+                eps = 1e-9 * (self.dom[c, 1] - self.dom[c, 0])
+                parts.append(inner)
+                lo.append(np.full(count, self.dom[c, 0] + eps))
+                hi.append(np.full(count, self.dom[c, 1] - eps))
+        self.lower, self.upper = np.concatenate(lo), np.concatenate(hi)
+        self.x0 = np.clip(np.concatenate(parts), self.lower, self.upper)
+        self.off_w = 3 * self.nc
+        self.off_k = self.off_w + (self.nc - 1 if weights else 0)
+        self.n_pen = (self.n_ku + 1 if self.n_ku else 0) + (self.n_kv + 1 if self.n_kv else 0)
+
+    def unpack(self, x: np.ndarray) -> tuple[NurbsSurface, np.ndarray, np.ndarray]:
+        P = x[: 3 * self.nc].reshape(self.nu, self.nv, 3)
+        W = (
+            np.concatenate([self.s0.weights.ravel()[:1], x[self.off_w : self.off_k]]).reshape(
+                self.nu, self.nv
+            )
+            if self.weights
+            else None
+        )
+        ku, kv = self.s0.knots_u, self.s0.knots_v
+        tu = x[self.off_k : self.off_k + self.n_ku]
+        tv = x[self.off_k + self.n_ku : self.off_k + self.n_ku + self.n_kv]
+        if self.n_ku:  # sorted for evaluation; the penalty sees the unsorted values
+            ku = np.concatenate([ku[: self.p + 1], np.sort(tu), ku[self.nu :]])
+        if self.n_kv:
+            kv = np.concatenate([kv[: self.q + 1], np.sort(tv), kv[self.nv :]])
+        surface = NurbsSurface(
+            P, self.s0.weights if W is None else W, ku, kv, self.p, self.q, self.s0.unit
+        )
+        return surface, tu, tv
+
+    def _gaps(self, inner: np.ndarray, c: int) -> np.ndarray:
+        seq = np.concatenate([[self.dom[c, 0]], inner, [self.dom[c, 1]]])
+        return np.diff(seq) - self.gap
+
+    def _penalty(self, tu: np.ndarray, tv: np.ndarray) -> np.ndarray:
+        out = [np.zeros(0)]
+        for inner, c in ((tu, 0), (tv, 1)):
+            if len(inner):
+                g = self._gaps(inner, c)
+                out.append(self.alpha * np.where(g <= 0, -(g**3), 0.0))  # eq. 13-14
+        return np.concatenate(out)
+
+    def feet(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Foot-point parameters at ``x`` (searched from the round's fixed start, so residuals are
+        deterministic) and the (n, 3, 3) Jacobian projectors: ``n nᵀ`` where the foot point is
+        inside the domain, identity on its border."""
+        key = x.tobytes()
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1], self._cache[2]
+        if not self.parameters:
+            return self.uv, None
+        surface, _, _ = self.unpack(x)
+        uv, _ = project_points(surface, self.M, self.uv_start)
+        self.uv = np.array(uv)
+        _, Su, Sv = evaluate_derivatives(surface, self.uv)
+        nrm = np.cross(Su, Sv)
+        length = np.linalg.norm(nrm, axis=1, keepdims=True)
+        nrm = np.divide(nrm, length, out=np.zeros_like(nrm), where=length > 0)
+        nn = nrm[:, :, None] * nrm[:, None, :]
+        proj = nn + TANGENT_WEIGHT * (np.eye(3) - nn)
+        dom = self.dom
+        border = np.any((self.uv <= dom[:, 0]) | (self.uv >= dom[:, 1]), axis=1)
+        border |= length[:, 0] == 0
+        proj[border] = np.eye(3)
+        self._cache = (key, self.uv, proj)
+        return self.uv, proj
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        surface, tu, tv = self.unpack(x)
+        uv, _ = self.feet(x)
+        d = evaluate(surface, uv) - self.M  # full vector: near-normal at converged foot points
+        return np.concatenate([d.ravel(), self._penalty(tu, tv)])
+
+    def jacobian(self, x: np.ndarray) -> Any:
+        """Sparse (3n + penalties, variables) Jacobian: analytic for D and W, knots numeric."""
+        surface, tu, tv = self.unpack(x)
+        uv, proj = self.feet(x)
+        tb = tensor_basis(surface.knots_u, self.p, surface.knots_v, self.q, uv)
+        Pw = surface.homogeneous()
+        H = np.einsum("nk,nkc->nc", tb.values, Pw[tb.index], optimize=False)
+        Wsum = H[:, 3]
+        S = H[:, :3] / Wsum[:, None]
+        n, k = tb.index.shape
+        rows = np.broadcast_to(3 * np.arange(n)[:, None, None] + np.arange(3), (n, k, 3))
+        R = tb.values * Pw[tb.index, 3] / Wsum[:, None]  # rational basis (n, k)
+        rr = [rows.ravel()]
+        cc = [(3 * tb.index[:, :, None] + np.arange(3)).ravel()]
+        vv = [np.broadcast_to(R[:, :, None], (n, k, 3)).ravel()]
+        if self.weights:
+            P = surface.control_points.reshape(-1, 3)
+            dW = tb.values[:, :, None] * (P[tb.index] - S[:, None, :]) / Wsum[:, None, None]
+            free = np.broadcast_to(tb.index[:, :, None] > 0, (n, k, 3)).ravel()
+            rr.append(rows.ravel()[free])
+            cc.append(
+                np.broadcast_to(self.off_w - 1 + tb.index[:, :, None], (n, k, 3)).ravel()[free]
+            )
+            vv.append(dW.ravel()[free])
+        if self.n_ku or self.n_kv:
+            kr, kc, kv = self._knot_columns(x, S, tu, tv, uv)
+            rr.append(kr)
+            cc.append(kc)
+            vv.append(kv)
+        shape = (3 * n + self.n_pen, len(x))
+        J = sp.csr_array(
+            (np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))), shape=shape
+        )
+        if proj is None:
+            return J
+        # the foot point moves along the surface: only the projected change counts (Gauss-Newton
+        # of the orthogonal distance, the envelope theorem)
+        prow = np.broadcast_to(3 * np.arange(n)[:, None, None] + np.arange(3)[:, None], (n, 3, 3))
+        pcol = np.broadcast_to(3 * np.arange(n)[:, None, None] + np.arange(3)[None, :], (n, 3, 3))
+        pen = np.arange(3 * n, shape[0])
+        block = sp.csr_array(
+            (
+                np.concatenate([proj.ravel(), np.ones(len(pen))]),
+                (np.concatenate([prow.ravel(), pen]), np.concatenate([pcol.ravel(), pen])),
+            ),
+            shape=(shape[0], shape[0]),
+        )
+        return (block @ J).tocsr()
+
+    def _knot_columns(
+        self, x: np.ndarray, S: np.ndarray, tu: np.ndarray, tv: np.ndarray, uv: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """COO entries for the knot variables: forward differences of the data rows (only the
+        points in the spans a knot touches change), analytic penalty rows (eq. 13-14)."""
+        base = S.ravel()
+        n_k = self.n_ku + self.n_kv
+        rr: list[np.ndarray] = []
+        cc: list[np.ndarray] = []
+        vv: list[np.ndarray] = []
+        for j in range(n_k):
+            col = self.off_k + j
+            c = 0 if j < self.n_ku else 1
+            h = 1e-7 * (self.dom[c, 1] - self.dom[c, 0])
+            step = -h if x[col] + h > self.upper[col] else h
+            xj = x.copy()
+            xj[col] += step
+            surface, _, _ = self.unpack(xj)
+            d = (evaluate(surface, uv).ravel() - base) / step
+            nz = np.flatnonzero(d)
+            rr.append(nz)
+            cc.append(np.full(len(nz), col))
+            vv.append(d[nz])
+        row = 3 * self.n
+        for inner, c, start in ((tu, 0, self.off_k), (tv, 1, self.off_k + self.n_ku)):
+            if not len(inner):
+                continue
+            g = self._gaps(inner, c)
+            dg = np.where(g <= 0, -3.0 * self.alpha * g**2, 0.0)  # d(alpha R(g)) / dg
+            m = np.arange(len(g))  # gap m = t_(m+1) - t_m over [lo, inner..., hi]
+            up, down = m < len(inner), m >= 1
+            rr += [row + m[up], row + m[down]]
+            cc += [start + m[up], start + m[down] - 1]
+            vv += [dg[up], -dg[down]]
+            row += len(g)
+        return np.concatenate(rr), np.concatenate(cc), np.concatenate(vv)
+
+
+def optimize_nurbs(
+    surface: NurbsSurface,
+    points: Any,
+    uv: Any,
+    *,
+    weights: bool = True,
+    parameters: bool = True,
+    knots: bool = True,
+    max_iterations: int = 50,
+    max_rounds: int = 3,
+    min_weight: float = 1e-3,
+    min_knot_gap: float = 1e-3,
+    penalty: float = KNOT_PENALTY,
+    tolerance: float = 1e-10,
+) -> NurbsOptimization:
+    """Levenberg-Marquardt refinement of eq. 9 over control points, weights, knots and parameters.
+
+    One bounded trust-region LM (scipy ``least_squares``, ``trf``, sparse Jacobian, ``lsmr``)
+    over the control points, the weights (W_00 fixed: scaling all weights is a gauge) and the
+    interior knots. With ``parameters`` every residual evaluation first corrects the data
+    parameters to the foot points (:func:`project_points`, warm-started), and the Jacobian is
+    projected onto the surface normal there: LM then minimises the orthogonal
+    distances, converging much faster than alternating fits and corrections.
+
+    Args:
+        surface: starting surface (usually from :func:`fit_bspline`).
+        points: (n, 3) float64 data points, in the surface's unit.
+        uv: (n, 2) float64 starting parameters inside ``surface.domain``.
+        weights: optimise the weights W (kept >= ``min_weight``, unitless).
+        parameters: correct the data parameters (u_k, v_k) (kept inside the domain).
+        knots: optimise the interior knots, kept ordered by the penalty of eq. 13-15.
+        max_iterations: at most this many residual evaluations a round (>= 1).
+        max_rounds: LM runs, each restarting the foot-point search from the last foot points;
+            stops early when a run lowers the cost by less than 0.1 %.
+        min_weight: lower bound on every weight (> 0).
+        min_knot_gap: knot gap below which the penalty acts (parameter units, > 0).
+        penalty: alpha of eq. 14 (seed: ~1e10).
+        tolerance: relative tolerance on cost, step and gradient (scipy's ftol/xtol/gtol).
+
+    Returns:
+        :class:`NurbsOptimization` with the surface, corrected parameters and the cost history
+        (the first entry is the cost at the starting parameters, before any correction).
+    """
+    M = check_array(points, "points", shape=(None, 3), dtype=np.float64)
+    uvk = check_array(uv, "uv", shape=(len(M), 2), dtype=np.float64)
+    for name, count in (("max_iterations", max_iterations), ("max_rounds", max_rounds)):
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise ValidationError(f"`{name}` must be an int >= 1, got {count!r}")
+    for name, value in (("min_weight", min_weight), ("min_knot_gap", min_knot_gap)):
+        if not (math.isfinite(value) and value > 0):
+            raise ValidationError(f"`{name}` must be a finite number > 0, got {value!r}")
+    dom = surface.domain
+    if np.any(uvk < dom[:, 0] - 1e-12) or np.any(uvk > dom[:, 1] + 1e-12):
+        raise ValidationError("`uv` must lie inside the surface's parameter domain")
+    if weights and surface.weights.min() < min_weight:
+        raise ValidationError(f"the starting weights must be >= `min_weight` ({min_weight})")
+    start_uv = np.clip(uvk, dom[:, 0], dom[:, 1])
+    r0 = evaluate(surface, start_uv) - M
+    history = [0.5 * float(np.sum(r0 * r0))]
+    costs: list[float] = []
+
+    def callback(intermediate_result: Any) -> None:
+        costs.append(float(intermediate_result.cost))
+
+    current, cur_uv, success, message, n_iter = surface, start_uv, False, "not run", 0
+    for _ in range(max_rounds):
+        prob = _Problem(
+            current,
+            M,
+            cur_uv,
+            weights=weights,
+            parameters=parameters,
+            knots=knots,
+            min_weight=min_weight,
+            min_knot_gap=min_knot_gap,
+            penalty=penalty,
+        )
+        r1 = prob.residuals(prob.x0)
+        before = 0.5 * float(r1 @ r1)
+        history.append(before)
+        costs.clear()
+        with threadpool_limits(1, user_api="blas"):  # see the module docstring
+            res = least_squares(
+                prob.residuals,
+                prob.x0,
+                jac=prob.jacobian,
+                bounds=(prob.lower, prob.upper),
+                method="trf",
+                tr_solver="lsmr",
+                x_scale="jac",
+                max_nfev=max_iterations,
+                ftol=tolerance,
+                xtol=tolerance,
+                gtol=tolerance,
+                callback=callback,
+            )
+        history.extend(costs)
+        n_iter += len(costs)
+        current, _, _ = prob.unpack(res.x)
+        cur_uv = np.array(prob.feet(res.x)[0])
+        success, message = bool(res.success), str(res.message)
+        if not parameters or before - float(res.cost) <= 1e-3 * before:
+            break
+    final = np.array(cur_uv)
+    return NurbsOptimization(current, frozen(final), tuple(history), n_iter, success, message)
+
+
+# --------------------------------------------------------------------------- the whole fit
+
+
+@dataclass(frozen=True)
+class NurbsFit:
+    """Result of :func:`fit_nurbs`: surface, parameters and residual statistics.
+
+    Attributes:
+        surface: the fitted surface.
+        uv: (n, 2) float64 final data parameters.
+        residuals: (n,) float64 distances ``|S(u_k, v_k) - M_k|`` in ``unit``.
+        rms, max_error: RMS and maximum of ``residuals`` (after LM if it ran).
+        rms_linear, max_linear: the same after the linear B-spline fit (before LM).
+        history: LM cost per iteration (empty without LM). n_iterations: LM iterations.
+        parameterization: ``"given"``, ``"grid"``, ``"grid_index"`` or ``"plane"``.
+        smoothing: the regularisation actually used by the linear fit.
+        message: LM status text (or why it did not run). unit: length unit or None.
+    """
+
+    surface: NurbsSurface
+    uv: np.ndarray
+    residuals: np.ndarray
+    rms: float
+    max_error: float
+    rms_linear: float
+    max_linear: float
+    history: tuple[float, ...] = ()
+    n_iterations: int = 0
+    parameterization: str = "plane"
+    smoothing: float = 0.0
+    message: str = ""
+    unit: str | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def metrics(self) -> dict[str, Any]:
+        """Plain-JSON summary (``unit`` key names the unit of the distances)."""
+        nu, nv = self.surface.shape
+        return {
+            "unit": self.unit,
+            "n_points": len(self.residuals),
+            "degree": [self.surface.degree_u, self.surface.degree_v],
+            "n_control": [nu, nv],
+            "parameterization": self.parameterization,
+            "smoothing": self.smoothing,
+            "rms_before_lm": self.rms_linear,
+            "max_before_lm": self.max_linear,
+            "rms": self.rms,
+            "max": self.max_error,
+            "lm_iterations": self.n_iterations,
+            "lm_cost_history": list(self.history),
+            "lm_message": self.message,
+            "is_rational": self.surface.is_rational,
+        }
+
+
+def _data(data: Any) -> tuple[np.ndarray, np.ndarray | None, str | None, str]:
+    """Points, parameters from the data's structure (or None), unit, parameterisation name."""
+    if isinstance(data, Mesh):
+        gi = data.vertex_attributes.get("grid_index")
+        if gi is not None and np.asarray(gi).ndim == 2 and np.asarray(gi).shape[1] == 2:
+            ij = np.asarray(gi, dtype=np.float64)
+            lo, hi = ij.min(axis=0), ij.max(axis=0)
+            if np.all(hi > lo):
+                return np.asarray(data.vertices), (ij - lo) / (hi - lo), data.unit, "grid_index"
+        return np.asarray(data.vertices), None, data.unit, "plane"
+    if isinstance(data, PointCloud):
+        return np.asarray(data.points), None, data.unit, "plane"
+    arr = np.asarray(data)
+    if arr.ndim == 3:
+        G = check_array(arr, "data", shape=(None, None, 3), dtype=np.float64)
+        u, v = parameterize_grid(G)
+        uu, vv = np.meshgrid(u, v, indexing="ij")
+        return G.reshape(-1, 3), np.column_stack([uu.ravel(), vv.ravel()]), None, "grid"
+    return check_array(arr, "data", shape=(None, 3), dtype=np.float64), None, None, "plane"
+
+
+def fit_nurbs(
+    data: Mesh | PointCloud | Any,
+    *,
+    degree: int | tuple[int, int] = 3,
+    n_control: int | tuple[int, int] = 8,
+    uv: Any = None,
+    knots: str = "averaging",
+    smoothing: float | None = None,
+    optimize: bool = True,
+    optimize_weights: bool = True,
+    optimize_parameters: bool = True,
+    optimize_knots: bool = True,
+    max_iterations: int = 50,
+) -> NurbsFit:
+    """Fit a NURBS surface to a grid, a grid mesh or a cloud (seed 004, eq. 9-15).
+
+    Args:
+        data: (r, c, 3) float64 grid of points, a ``Mesh`` (vertex attribute ``grid_index``
+            (n, 2) int64 used when present), a ``PointCloud``, or (n, 3) float64 points.
+        degree: p or (p, q) in 1 .. MAX_DEGREE.
+        n_control: control points per direction, nu or (nu, nv).
+        uv: (n, 2) float64 parameters to use instead of the automatic parameterisation.
+        knots: ``"averaging"`` or ``"uniform"`` (see :func:`fit_bspline`).
+        smoothing: relative control-net regularisation (>= 0); None tries 0 and falls back to
+            1e-6 when some knot spans hold no data.
+        optimize: run the Levenberg-Marquardt refinement after the linear fit.
+        optimize_weights, optimize_parameters, optimize_knots: what LM varies (control points
+            always).
+        max_iterations: LM budget (residual evaluations).
+
+    Returns:
+        :class:`NurbsFit` with RMS / max before and after LM and the per-iteration cost.
+
+    Raises:
+        TooFewPointsError, DegenerateGeometryError, ValidationError: too few points for the
+            control net, collinear points, NaN, degree out of range, ...
+    """
+    points, auto_uv, unit, how = _data(data)
+    p, q = _degrees(degree)
+    nu, nv = _pair(n_control, "n_control")
+    if len(points) < nu * nv:
+        raise TooFewPointsError(
+            f"a {nu} x {nv} control net needs at least {nu * nv} points, got {len(points)}"
+        )
+    if uv is not None:
+        params = check_array(uv, "uv", shape=(len(points), 2), dtype=np.float64)
+        how = "given"
+    elif auto_uv is not None:
+        params = auto_uv
+    else:
+        params, _ = parameterize_plane(points)
+    kw: dict[str, Any] = {"degree": (p, q), "n_control": (nu, nv), "knots": knots, "unit": unit}
+    if smoothing is None:
+        try:
+            used = 0.0
+            lin = fit_bspline(points, params, smoothing=0.0, **kw)
+        except DegenerateGeometryError:
+            used = AUTO_SMOOTHING
+            lin = fit_bspline(points, params, smoothing=used, **kw)
+    else:
+        used = float(smoothing)
+        lin = fit_bspline(points, params, smoothing=used, **kw)
+    res_lin = surface_residuals(lin, points, params)
+    rms_lin, max_lin = float(np.sqrt(np.mean(res_lin**2))), float(res_lin.max())
+    if not optimize:
+        return NurbsFit(
+            lin, frozen(np.array(params)), frozen(res_lin), rms_lin, max_lin, rms_lin, max_lin,
+            parameterization=how, smoothing=used, message="LM not run", unit=unit,
+        )  # fmt: skip
+    opt = optimize_nurbs(
+        lin,
+        points,
+        params,
+        weights=optimize_weights,
+        parameters=optimize_parameters,
+        knots=optimize_knots,
+        max_iterations=max_iterations,
+    )
+    res = surface_residuals(opt.surface, points, opt.uv)
+    return NurbsFit(
+        opt.surface,
+        opt.uv,
+        frozen(res),
+        float(np.sqrt(np.mean(res**2))),
+        float(res.max()),
+        rms_lin,
+        max_lin,
+        opt.history,
+        opt.n_iterations,
+        how,
+        used,
+        opt.message,
+        unit,
+    )
