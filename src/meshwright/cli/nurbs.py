@@ -121,4 +121,9 @@ def register(app: typer.Typer) -> None:
     app.command("fit")(fit_command)
 
 
+@app.callback()
+def _nurbs() -> None:
+    """NURBS surfaces (seed 004): least-squares fit, LM refinement, sampling."""
+
+
 register(app)

@@ -130,6 +130,11 @@ def register_command(
                 }
             }
         )
+        run.add_summary("all scans placed and consistent", result.ok)
+        run.add_summary("reference scan (most connected)", names[result.reference])
+        run.add_summary(
+            "pairs used / registered", f"{sum(p.used for p in result.pairs)} / {len(result.pairs)}"
+        )
         for reason in result.reasons:
             run.add_warning(reason)
         if render:

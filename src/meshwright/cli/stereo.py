@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from meshwright.cli import stereo_disparity, stereo_rectify
+from meshwright.cli import stereo_disparity, stereo_rectify, stereo_run
 
 app = typer.Typer(
     help="Binocular stereo: rectify a pair, compute disparities, run the whole pipeline.",
@@ -12,3 +12,4 @@ app = typer.Typer(
 )
 stereo_rectify.register(app)
 stereo_disparity.register(app)
+stereo_run.register(app)

@@ -134,6 +134,9 @@ def run_demo(config: DemoConfig, out_dir: str | Path) -> DemoResult:
                 },
             }
         )
+        run.add_summary("fused cloud: points", len(cloud))
+        run.add_summary("fused cloud: error RMS vs truth", _mm(distance_statistics(err))["rms"])
+        run.add_summary("mesh of frame 0: error RMS", _mm(distance_statistics(mesh_err))["rms"])
         run.render("ground truth scene (vertex colours from the albedo)", truth, "truth_iso.png")
         run.render("fused RGB-D point cloud, image colours", cloud, "cloud_iso.png", point_size=2.0)
         run.render(

@@ -147,6 +147,7 @@ def write_report(
     images: Sequence[tuple[str, str | os.PathLike[str]]] = (),
     config: Mapping[str, Any] | Any | None = None,
     inputs: Mapping[str, Any] | None = None,
+    summary: Mapping[str, Any] | None = None,
     sections: Sequence[tuple[str, str | Mapping[str, Any]]] = (),
     notes: Sequence[str] = (),
     warnings: Sequence[str] = (),
@@ -166,6 +167,8 @@ def write_report(
         config: the configuration the run used (mapping, pydantic model or dataclass), shown
             as pretty-printed JSON.
         inputs: summary of the inputs (file names, point counts, units), a two-column table.
+        summary: the headline results (a few metrics a reader looks for first), shown as a
+            table at the top; the full ``metrics`` table follows the figures.
         sections: extra ``(heading, content)`` blocks after the metrics; content is text
             (paragraphs split at blank lines) or a mapping (a table).
         notes: informational lines ("3 malformed lines skipped").
@@ -216,13 +219,15 @@ def write_report(
         else "",
         _list_block(all_warnings, "warnings", "Warnings"),
     ]
+    if summary:
+        parts += ["<h2>Summary</h2>", metrics_table(summary)]
     if inputs:
         parts += ["<h2>Inputs</h2>", mapping_table(inputs)]
+    if figures:
+        parts += ["<h2>Figures</h2>", '<div class="figures">', *figures, "</div>"]
     parts += ["<h2>Metrics</h2>", metrics_table(metrics)]
     for heading, content in sections:
         parts += [f"<h2>{_esc(heading)}</h2>", _section_body(content)]
-    if figures:
-        parts += ["<h2>Figures</h2>", '<div class="figures">', *figures, "</div>"]
     parts.append(_list_block(list(map(str, notes)), "notes", "Notes"))
     if config is not None:
         text = json.dumps(to_jsonable(config, where="config"), indent=2, sort_keys=False)

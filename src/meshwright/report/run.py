@@ -107,6 +107,7 @@ class RunOutput:
         self.metrics: dict[str, Any] = {}
         self.images: list[tuple[str, Path]] = []
         self.inputs: dict[str, Any] = {}
+        self.summary: dict[str, Any] = {}
         self.sections: list[tuple[str, str | Mapping[str, Any]]] = []
         self.warnings: list[str] = []
         self.notes: list[str] = []
@@ -159,6 +160,10 @@ class RunOutput:
         """Add a line to the report's input summary (file name, point count, unit, ...)."""
         self.inputs[str(name)] = value
 
+    def add_summary(self, name: str, value: Any, *, unit: str | None = None) -> None:
+        """Add a headline result to the report's summary table (a quantity if ``unit``)."""
+        self.summary[str(name)] = value if unit is None else quantity(value, unit)
+
     def add_section(self, heading: str, content: str | Mapping[str, Any]) -> None:
         """Add a headed block of text or a table to the report."""
         self.sections.append((str(heading), content))
@@ -191,6 +196,7 @@ class RunOutput:
             images=self.images,
             config=self.config,
             inputs=self.inputs,
+            summary=self.summary,
             sections=self.sections,
             notes=self.notes,
             warnings=self.warnings,

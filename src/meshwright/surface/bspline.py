@@ -1,4 +1,4 @@
-"""Tensor-product B-spline / NURBS surfaces: knots, basis functions, evaluation, sampling, JSON.
+"""Tensor-product B-spline / NURBS surfaces: parameters, knots, basis, evaluation, sampling, JSON.
 
 Seed 004 (section 4, eq. 6-8) defines the surface
 
@@ -14,7 +14,9 @@ offers them on scipy's sparse basis: the first-derivative basis (the standard re
 ``N'_i,p = p/(t_i+p - t_i) N_i,p-1 - p/(t_i+p+1 - t_i+1) N_i+1,p-1``, vectorised on the
 degree ``p - 1`` design matrix), the row-wise tensor product of the two directions, and the
 rational quotient rule; and the JSON layout of a surface (floats written with ``repr``, so a
-round trip is exact). geomdl does the same evaluation in pure Python (slow for large grids).
+round trip is exact), the data parameterisations (chord length, PCA plane) and the foot-point
+projection (vectorised Gauss-Newton). geomdl does the same evaluation in pure Python (slow for
+large grids).
 """
 
 from __future__ import annotations
@@ -31,7 +33,12 @@ from scipy.interpolate import BSpline
 
 from meshwright.core.atomic import write_text_atomic
 from meshwright.core.checks import check_array, frozen
-from meshwright.core.errors import FormatError, ValidationError
+from meshwright.core.errors import (
+    DegenerateGeometryError,
+    FormatError,
+    TooFewPointsError,
+    ValidationError,
+)
 from meshwright.core.mesh import Mesh
 
 __all__ = [
@@ -47,6 +54,9 @@ __all__ = [
     "clamped_uniform_knots",
     "evaluate",
     "evaluate_derivatives",
+    "parameterize_grid",
+    "parameterize_plane",
+    "project_points",
     "read_surface_json",
     "sample_mesh",
     "surface_from_dict",
@@ -161,6 +171,74 @@ def averaging_knots(params: Any, n_control: int, degree: int) -> np.ndarray:
     alpha = j * d - i
     inner = (1.0 - alpha) * u[i - 1] + alpha * u[i]
     return np.concatenate([np.full(p + 1, u[0]), inner, np.full(p + 1, u[-1])])
+
+
+def parameterize_grid(grid: Any, *, method: str = "chord") -> tuple[np.ndarray, np.ndarray]:
+    """Parameters of a grid of points: averaged chord length or uniform (alg. 9.3).
+
+    Args:
+        grid: (r, c, 3) float64 points, row i / column j, r, c >= 2, any length unit.
+        method: ``"chord"`` (chord lengths along each column / row, averaged) or ``"uniform"``.
+
+    Returns:
+        ``(u, v)``: (r,) and (c,) float64 increasing parameters from 0 to 1.
+
+    Raises:
+        DegenerateGeometryError: all rows (or columns) coincide.
+    """
+    G = check_array(grid, "grid", shape=(None, None, 3), dtype=np.float64)
+    r, c = G.shape[:2]
+    if r < 2 or c < 2:
+        raise TooFewPointsError(f"a grid needs at least 2 x 2 points, got {r} x {c}")
+    if method == "uniform":
+        return np.linspace(0.0, 1.0, r), np.linspace(0.0, 1.0, c)
+    if method != "chord":
+        raise ValidationError(f"`method` must be 'chord' or 'uniform', got {method!r}")
+
+    def along(a: np.ndarray, name: str) -> np.ndarray:  # a: (k, l, 3), parameters along k
+        d = np.linalg.norm(np.diff(a, axis=0), axis=2)  # (k - 1, l)
+        total = d.sum(axis=0)
+        ok = total > 0
+        if not ok.any():
+            raise DegenerateGeometryError(f"all grid {name} coincide: no chord-length parameters")
+        cum = np.vstack([np.zeros((1, int(ok.sum()))), np.cumsum(d[:, ok], axis=0) / total[ok]])
+        t = cum.mean(axis=1)
+        t[-1] = 1.0
+        if np.any(np.diff(t) <= 0):
+            raise DegenerateGeometryError(f"two grid {name} coincide everywhere")
+        return t
+
+    return along(G, "rows"), along(G.transpose(1, 0, 2), "columns")
+
+
+def parameterize_plane(points: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Project points onto their least-squares plane and scale the in-plane coordinates to [0, 1].
+
+    Args:
+        points: (n, 3) float64, any length unit, n >= 3.
+
+    Returns:
+        ``(uv, frame)``: (n, 2) float64 parameters in [0, 1]² and the (3, 3) float64 frame
+        (rows: in-plane axes e1, e2 and the plane normal; e1 along the largest spread).
+
+    Raises:
+        TooFewPointsError: fewer than 3 points. DegenerateGeometryError: collinear points.
+    """
+    P = check_array(points, "points", shape=(None, 3), dtype=np.float64)
+    if len(P) < 3:
+        raise TooFewPointsError(f"a plane parameterisation needs 3 points, got {len(P)}")
+    d = P - P.mean(axis=0)
+    evals, evecs = np.linalg.eigh(np.einsum("ni,nj->ij", d, d, optimize=False))
+    frame = evecs[:, ::-1].T.copy()  # largest spread first
+    if np.linalg.det(frame) < 0:
+        frame[2] *= -1
+    if evals[1] <= 1e-14 * max(evals[2], np.finfo(float).tiny):
+        raise DegenerateGeometryError(
+            "the points are collinear: no plane to parameterise them over"
+        )
+    xy = np.einsum("ni,ji->nj", d, frame[:2], optimize=False)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    return (xy - lo) / (hi - lo), frame
 
 
 def _span_basis(knots: np.ndarray, degree: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -290,7 +368,15 @@ class NurbsSurface:
         knots: tuple[Any, Any] | None = None,
         unit: str | None = None,
     ) -> NurbsSurface:
-        """A polynomial B-spline surface (weights 1); clamped uniform knots unless given."""
+        """A polynomial B-spline surface (all weights 1).
+
+        Args:
+            control_points: (nu, nv, 3) float64 control net, in ``unit``.
+            degree: (p, q), each 1 .. MAX_DEGREE.
+            knots: (U, V) knot vectors of lengths nu + p + 1 and nv + q + 1; clamped uniform
+                on [0, 1] when None.
+            unit: length unit of the control points.
+        """
         P = check_array(control_points, "control_points", shape=(None, None, 3), dtype=float)
         nu, nv = P.shape[:2]
         p, q = check_degree(degree[0], "degree_u"), check_degree(degree[1], "degree_v")
@@ -439,6 +525,54 @@ def evaluate_derivatives(
     Su = (Hu[:, :3] - Hu[:, 3:] * S) / W
     Sv = (Hv[:, :3] - Hv[:, 3:] * S) / W
     return S, Su, Sv
+
+
+def project_points(
+    surface: NurbsSurface, points: Any, uv: Any, *, iterations: int = 10
+) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter correction: move each (u_k, v_k) to the foot point of M_k on the surface.
+
+    Vectorised Gauss-Newton on ``|S(u, v) - M_k|²`` per point, clipped to the domain; a step is
+    kept only where it lowers that point's distance.
+
+    Args:
+        surface: the surface. points: (n, 3) float64 in its unit.
+        uv: (n, 2) float64 starting parameters inside the domain.
+        iterations: Gauss-Newton steps (>= 1).
+
+    Returns:
+        ``(uv, distances)``: (n, 2) float64 corrected parameters and (n,) float64 distances.
+    """
+    M = check_array(points, "points", shape=(None, 3), dtype=np.float64)
+    cur = np.array(check_array(uv, "uv", shape=(len(M), 2), dtype=np.float64))
+    dom = surface.domain
+    cur = np.clip(cur, dom[:, 0], dom[:, 1])
+    S = evaluate(surface, cur)
+    dist = np.linalg.norm(S - M, axis=1)
+    active = np.arange(len(M))
+    tiny = 1e-15 * float(np.max(dom[:, 1] - dom[:, 0]))
+    for _ in range(max(1, int(iterations))):
+        S, Su, Sv = evaluate_derivatives(surface, cur[active])
+        d = S - M[active]
+        g = np.column_stack([np.einsum("ij,ij->i", Su, d), np.einsum("ij,ij->i", Sv, d)])
+        a = np.einsum("ij,ij->i", Su, Su)
+        b = np.einsum("ij,ij->i", Su, Sv)
+        c = np.einsum("ij,ij->i", Sv, Sv)
+        det = a * c - b * b
+        ok = det > 1e-14 * np.maximum(a * c, np.finfo(float).tiny)
+        safe = np.where(ok, det, 1.0)
+        step = -np.column_stack([(c * g[:, 0] - b * g[:, 1]), (a * g[:, 1] - b * g[:, 0])])
+        step = np.where(ok[:, None], step / safe[:, None], 0.0)
+        trial = np.clip(cur[active] + step, dom[:, 0], dom[:, 1])
+        new = np.linalg.norm(evaluate(surface, trial) - M[active], axis=1)
+        better = new < dist[active]
+        moved = better & (np.abs(trial - cur[active]).max(axis=1) > tiny)
+        cur[active[better]] = trial[better]
+        dist[active[better]] = new[better]
+        active = active[moved]  # converged or stuck points stop here
+        if len(active) == 0:
+            break
+    return frozen(cur), frozen(dist)
 
 
 # --------------------------------------------------------------------------- sampling

@@ -1,54 +1,48 @@
 """NURBS surface fitting (seed 004, section 4, eq. 9-15).
 
-Sampling to a mesh and the JSON exchange live in :mod:`meshwright.surface.bspline` beside the
-surface class and are re-exported here (``sample_mesh``, ``surface_to_json``, ...).
+The surface class, evaluation, foot-point projection, sampling and JSON live in
+:mod:`meshwright.surface.bspline` and are re-exported here. The fit has three steps:
 
-The fit follows seed 004 in three steps:
+1. **Parameterisation**: a grid ``(r, c, 3)`` (or a complete grid mesh of
+   ``surface.grid_mesh``: ``grid_index`` + ``meta["grid_shape"]``) gets averaged chord-length
+   parameters (Piegl & Tiller, The NURBS Book, alg. 9.3); an incomplete grid mesh its (row, col)
+   scaled to [0, 1]²; any other cloud is projected onto its PCA plane, scaled to [0, 1]².
+2. **Linear least squares** for the control points, weights 1 (a B-spline), knots by averaging
+   (every span holds data, Piegl & Tiller eq. 9.68-9.69) or uniform; sparse normal equations
+   solved by ``scipy.sparse.linalg.splu``.
+3. **Levenberg-Marquardt** (``scipy.optimize.least_squares``, bounded ``trf``, sparse Jacobian,
+   ``lsmr``) over eq. 9: control points D, weights W (W_00 fixed: a gauge) and interior knots T,
+   with parameter correction inside every evaluation: each (u_k, v_k) moves to its foot point
+   (vectorised Gauss-Newton) and the Jacobian rows are projected by ``n nᵀ + 0.1 (I - n nᵀ)``
+   there. Pure tangent-distance minimisation (weight 0) let the surface slide and stalled at
+   twice the noise on a weld-bead plate; 0.03-0.3 gave the same RMS; 1.0 (point distance only)
+   converged slowly. A joint LM with two unknowns per point needed thousands of ``lsmr``
+   iterations a step; alternating fits and corrections (Hoschek) converged linearly (NURBS arc:
+   RMS 2e-3 R after 100 iterations, 4e-8 R here). Foot points are searched from fixed starting
+   parameters in a round (deterministic residuals); up to ``max_rounds`` rounds. Jacobian:
+   analytic for D and W, forward differences for the knots. As in the seed, knots stay ordered
+   by the penalty of eq. 13-15, ``alpha R(x)``, ``R(x) = -x³`` for ``x <= 0``, ``alpha = 1e10``
+   (one extra residual row per knot gap, ``x`` = gap minus a minimum gap). Weights stay positive
+   by a hard bound (better conditioned than the seed's penalty), parameters inside the domain.
 
-1. **Parameterisation** of the data: a grid of points ``(r, c, 3)`` gets averaged chord-length
-   parameters (Piegl & Tiller, The NURBS Book, alg. 9.3); a mesh carrying the vertex attribute
-   ``grid_index`` ((n, 2) int64 row, column, e.g. a nodal grid mesh) gets its (i, j) grid scaled
-   to [0, 1]²; any other cloud is projected onto its least-squares (PCA) plane and the two
-   in-plane coordinates are scaled to [0, 1]².
-2. **Linear least squares** for the control points with all weights 1 (a B-spline), knots by
-   averaging (every span holds data, Piegl & Tiller eq. 9.68-9.69) or uniform. The normal
-   equations are sparse (each point touches ``(p + 1)(q + 1)`` control points) and are solved by
-   ``scipy.sparse.linalg.splu``.
-3. **Levenberg-Marquardt** (``scipy.optimize.least_squares``, trust-region ``trf`` with a sparse
-   Jacobian and ``lsmr``) over eq. 9: control points D, weights W and the interior knots T,
-   with parameter correction inside every evaluation (each (u_k, v_k) moved to its foot point
-   by a vectorised Gauss-Newton step, the Jacobian projected onto the normal there, so LM
-   minimises orthogonal distances). The Jacobian is analytic for D and W, forward differences
-   for the knots. A joint LM with two unknowns per point was tried first: its sparse solves
-   needed thousands of ``lsmr`` iterations a step; alternating fits and corrections (Hoschek)
-   converged only linearly (a NURBS arc: RMS 2e-3 R after 100 iterations, against 1e-6 R here).
-   As in the seed, interior knots stay ordered through the penalty of eq. 13-15,
-   ``alpha R(x)`` with ``R(x) = -x³`` for ``x <= 0`` (here one extra residual row per knot gap,
-   ``x`` = gap minus a minimum gap, ``alpha = 1e10``). Weights are kept positive by a hard lower
-   bound (``trf`` bounds: better conditioned than the seed's penalty), parameters by bounds on
-   the domain.
+LM runs with OpenBLAS limited to one thread (``threadpoolctl``): on this shared 2-core machine
+its worker threads made the trust-region solves 10-25x slower. Residuals are the distances
+``|S(u_k, v_k) - M_k|`` of eq. 9; after parameter correction, orthogonal distances.
 
-The LM runs with OpenBLAS limited to one thread (``threadpoolctl``): on this 2-core, shared
-machine its worker threads made scipy's trust-region solves 10-25x slower.
-
-Residuals are the distances ``|S(u_k, v_k) - M_k|`` of eq. 9; with parameter correction they
-approach the orthogonal distances to the surface.
-
-Hand-written: the parameterisations, the knot placement, the sparse Jacobian and the penalty
-rows (no maintained Python library fits NURBS this way; geomdl's ``approximate_surface`` is a
-pure-Python B-spline least squares on a full grid only, without weights, knots or LM).
+Hand-written: parameterisations, knot placement, the sparse Jacobian and the penalty rows (no
+maintained library fits NURBS so; geomdl's ``approximate_surface`` is a pure-Python B-spline
+least squares on full grids, without weights, knots or LM).
 
 CAD exchange: IGES/STEP are not written. geomdl exports json/obj/stl/off/vtk only, pythonocc is
-not on PyPI and steputils is unmaintained; the one maintained writer, ``cadquery-ocp`` (the
-OpenCASCADE kernel, several hundred MB), is too heavy a dependency for one export. The control
-net, weights and knots are exchanged as JSON (:func:`surface_to_json`) and as a sampled mesh.
+not on PyPI, steputils is unmaintained; the maintained writer, ``cadquery-ocp`` (OpenCASCADE,
+several hundred MB), is too heavy for one export. Control net, weights and knots go to JSON
+(:func:`surface_to_json`), the shape to a sampled mesh.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -73,6 +67,9 @@ from meshwright.surface.bspline import (
     clamped_uniform_knots,
     evaluate,
     evaluate_derivatives,
+    parameterize_grid,
+    parameterize_plane,
+    project_points,
     read_surface_json,
     sample_mesh,
     surface_from_dict,
@@ -107,78 +104,8 @@ __all__ = [
 KNOT_PENALTY = 1e10
 # Relative regularisation tried when the plain least squares is singular (empty knot spans).
 AUTO_SMOOTHING = 1e-6
+# Share of the tangential Jacobian kept beside the normal one (see the module docstring).
 TANGENT_WEIGHT = 0.1
-
-
-# --------------------------------------------------------------------------- parameterisation
-
-
-def parameterize_grid(grid: Any, *, method: str = "chord") -> tuple[np.ndarray, np.ndarray]:
-    """Parameters of a grid of points: averaged chord length or uniform (alg. 9.3).
-
-    Args:
-        grid: (r, c, 3) float64 points, row i / column j, r, c >= 2, any length unit.
-        method: ``"chord"`` (chord lengths along each column / row, averaged) or ``"uniform"``.
-
-    Returns:
-        ``(u, v)``: (r,) and (c,) float64 increasing parameters from 0 to 1.
-
-    Raises:
-        DegenerateGeometryError: all rows (or columns) coincide.
-    """
-    G = check_array(grid, "grid", shape=(None, None, 3), dtype=np.float64)
-    r, c = G.shape[:2]
-    if r < 2 or c < 2:
-        raise TooFewPointsError(f"a grid needs at least 2 x 2 points, got {r} x {c}")
-    if method == "uniform":
-        return np.linspace(0.0, 1.0, r), np.linspace(0.0, 1.0, c)
-    if method != "chord":
-        raise ValidationError(f"`method` must be 'chord' or 'uniform', got {method!r}")
-
-    def along(a: np.ndarray, name: str) -> np.ndarray:  # a: (k, l, 3), parameters along k
-        d = np.linalg.norm(np.diff(a, axis=0), axis=2)  # (k - 1, l)
-        total = d.sum(axis=0)
-        ok = total > 0
-        if not ok.any():
-            raise DegenerateGeometryError(f"all grid {name} coincide: no chord-length parameters")
-        cum = np.vstack([np.zeros((1, int(ok.sum()))), np.cumsum(d[:, ok], axis=0) / total[ok]])
-        t = cum.mean(axis=1)
-        t[-1] = 1.0
-        if np.any(np.diff(t) <= 0):
-            raise DegenerateGeometryError(f"two grid {name} coincide everywhere")
-        return t
-
-    return along(G, "rows"), along(G.transpose(1, 0, 2), "columns")
-
-
-def parameterize_plane(points: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Project points onto their least-squares plane and scale the in-plane coordinates to [0, 1].
-
-    Args:
-        points: (n, 3) float64, any length unit, n >= 3.
-
-    Returns:
-        ``(uv, frame)``: (n, 2) float64 parameters in [0, 1]² and the (3, 3) float64 frame
-        (rows: in-plane axes e1, e2 and the plane normal; e1 along the largest spread).
-
-    Raises:
-        TooFewPointsError: fewer than 3 points. DegenerateGeometryError: collinear points.
-    """
-    P = check_array(points, "points", shape=(None, 3), dtype=np.float64)
-    if len(P) < 3:
-        raise TooFewPointsError(f"a plane parameterisation needs 3 points, got {len(P)}")
-    d = P - P.mean(axis=0)
-    evals, evecs = np.linalg.eigh(np.einsum("ni,nj->ij", d, d, optimize=False))
-    frame = evecs[:, ::-1].T.copy()  # largest spread first
-    if np.linalg.det(frame) < 0:
-        frame[2] *= -1
-    if evals[1] <= 1e-14 * max(evals[2], np.finfo(float).tiny):
-        raise DegenerateGeometryError(
-            "the points are collinear: no plane to parameterise them over"
-        )
-    xy = np.einsum("ni,ji->nj", d, frame[:2], optimize=False)
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    return (xy - lo) / (hi - lo), frame
 
 
 # --------------------------------------------------------------------------- linear fit
@@ -334,50 +261,6 @@ class NurbsOptimization:
     message: str
 
 
-def project_points(
-    surface: NurbsSurface, points: Any, uv: Any, *, iterations: int = 10
-) -> tuple[np.ndarray, np.ndarray]:
-    """Parameter correction: move each (u_k, v_k) to the foot point of M_k on the surface.
-
-    Vectorised Gauss-Newton on ``|S(u, v) - M_k|²`` per point, clipped to the domain; a step is
-    kept only where it lowers that point's distance.
-
-    Args:
-        surface: the surface. points: (n, 3) float64 in its unit.
-        uv: (n, 2) float64 starting parameters inside the domain.
-        iterations: Gauss-Newton steps (>= 1).
-
-    Returns:
-        ``(uv, distances)``: (n, 2) float64 corrected parameters and (n,) float64 distances.
-    """
-    M = check_array(points, "points", shape=(None, 3), dtype=np.float64)
-    cur = np.array(check_array(uv, "uv", shape=(len(M), 2), dtype=np.float64))
-    dom = surface.domain
-    cur = np.clip(cur, dom[:, 0], dom[:, 1])
-    S = evaluate(surface, cur)
-    dist = np.linalg.norm(S - M, axis=1)
-    for _ in range(max(1, int(iterations))):
-        S, Su, Sv = evaluate_derivatives(surface, cur)
-        d = S - M
-        g = np.column_stack([np.einsum("ij,ij->i", Su, d), np.einsum("ij,ij->i", Sv, d)])
-        a = np.einsum("ij,ij->i", Su, Su)
-        b = np.einsum("ij,ij->i", Su, Sv)
-        c = np.einsum("ij,ij->i", Sv, Sv)
-        det = a * c - b * b
-        ok = det > 1e-14 * np.maximum(a * c, np.finfo(float).tiny)
-        safe = np.where(ok, det, 1.0)
-        step = -np.column_stack([(c * g[:, 0] - b * g[:, 1]), (a * g[:, 1] - b * g[:, 0])])
-        step = np.where(ok[:, None], step / safe[:, None], 0.0)
-        trial = np.clip(cur + step, dom[:, 0], dom[:, 1])
-        new = np.linalg.norm(evaluate(surface, trial) - M, axis=1)
-        better = new < dist
-        if not better.any():
-            break
-        cur[better] = trial[better]
-        dist[better] = new[better]
-    return frozen(cur), frozen(dist)
-
-
 class _Problem:
     """Eq. 9 over control points, weights and interior knots (fixed data parameters), with the
     knot-ordering penalty rows of eq. 13-15."""
@@ -394,6 +277,7 @@ class _Problem:
         min_weight: float,
         min_knot_gap: float,
         penalty: float,
+        weight_penalty: bool = False,
     ) -> None:
         self.s0, self.M, self.uv, self.uv_start = surface, points, uv, uv
         self.parameters = parameters
@@ -403,7 +287,8 @@ class _Problem:
         self.nc = self.nu * self.nv
         self.p, self.q = surface.degree_u, surface.degree_v
         self.weights, self.knots = weights, knots
-        self.gap, self.alpha = min_knot_gap, penalty
+        self.gap, self.alpha, self.min_weight = min_knot_gap, penalty, min_weight
+        self.weight_penalty = weights and weight_penalty
         self.dom = surface.domain
         iu = surface.knots_u[self.p + 1 : self.nu]
         iv = surface.knots_v[self.q + 1 : self.nv]
@@ -413,7 +298,7 @@ class _Problem:
         hi: list[np.ndarray] = [np.full(3 * self.nc, np.inf)]
         if weights:  # W_00 stays fixed: scaling all weights leaves S unchanged (a gauge)
             parts.append(surface.weights.ravel()[1:])
-            lo.append(np.full(self.nc - 1, min_weight))
+            lo.append(np.full(self.nc - 1, -np.inf if weight_penalty else min_weight))
             hi.append(np.full(self.nc - 1, np.inf))
         for c, inner, count in ((0, iu, self.n_ku), (1, iv, self.n_kv)):
             if count:
@@ -425,7 +310,8 @@ class _Problem:
         self.x0 = np.clip(np.concatenate(parts), self.lower, self.upper)
         self.off_w = 3 * self.nc
         self.off_k = self.off_w + (self.nc - 1 if weights else 0)
-        self.n_pen = (self.n_ku + 1 if self.n_ku else 0) + (self.n_kv + 1 if self.n_kv else 0)
+        self.n_kpen = (self.n_ku + 1 if self.n_ku else 0) + (self.n_kv + 1 if self.n_kv else 0)
+        self.n_pen = self.n_kpen + (self.nc - 1 if self.weight_penalty else 0)
 
     def unpack(self, x: np.ndarray) -> tuple[NurbsSurface, np.ndarray, np.ndarray]:
         P = x[: 3 * self.nc].reshape(self.nu, self.nv, 3)
@@ -436,6 +322,8 @@ class _Problem:
             if self.weights
             else None
         )
+        if W is not None and self.weight_penalty:  # evaluated clipped; the penalty sees x
+            W = np.maximum(W, 1e-12)
         ku, kv = self.s0.knots_u, self.s0.knots_v
         tu = x[self.off_k : self.off_k + self.n_ku]
         tv = x[self.off_k + self.n_ku : self.off_k + self.n_ku + self.n_kv]
@@ -452,12 +340,15 @@ class _Problem:
         seq = np.concatenate([[self.dom[c, 0]], inner, [self.dom[c, 1]]])
         return np.diff(seq) - self.gap
 
-    def _penalty(self, tu: np.ndarray, tv: np.ndarray) -> np.ndarray:
+    def _penalty(self, x: np.ndarray, tu: np.ndarray, tv: np.ndarray) -> np.ndarray:
         out = [np.zeros(0)]
         for inner, c in ((tu, 0), (tv, 1)):
             if len(inner):
                 g = self._gaps(inner, c)
                 out.append(self.alpha * np.where(g <= 0, -(g**3), 0.0))  # eq. 13-14
+        if self.weight_penalty:  # the seed's penalty on the weights: alpha R(w - w_min)
+            g = x[self.off_w : self.off_k] - self.min_weight
+            out.append(self.alpha * np.where(g <= 0, -(g**3), 0.0))
         return np.concatenate(out)
 
     def feet(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -489,7 +380,7 @@ class _Problem:
         surface, tu, tv = self.unpack(x)
         uv, _ = self.feet(x)
         d = evaluate(surface, uv) - self.M  # full vector: near-normal at converged foot points
-        return np.concatenate([d.ravel(), self._penalty(tu, tv)])
+        return np.concatenate([d.ravel(), self._penalty(x, tu, tv)])
 
     def jacobian(self, x: np.ndarray) -> Any:
         """Sparse (3n + penalties, variables) Jacobian: analytic for D and W, knots numeric."""
@@ -520,6 +411,11 @@ class _Problem:
             rr.append(kr)
             cc.append(kc)
             vv.append(kv)
+        if self.weight_penalty:
+            g = x[self.off_w : self.off_k] - self.min_weight
+            rr.append(3 * n + self.n_kpen + np.arange(len(g)))
+            cc.append(self.off_w + np.arange(len(g)))
+            vv.append(np.where(g <= 0, -3.0 * self.alpha * g**2, 0.0))
         shape = (3 * n + self.n_pen, len(x))
         J = sp.csr_array(
             (np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))), shape=shape
@@ -591,6 +487,7 @@ def optimize_nurbs(
     min_weight: float = 1e-3,
     min_knot_gap: float = 1e-3,
     penalty: float = KNOT_PENALTY,
+    weight_constraint: str = "bound",
     tolerance: float = 1e-10,
 ) -> NurbsOptimization:
     """Levenberg-Marquardt refinement of eq. 9 over control points, weights, knots and parameters.
@@ -599,8 +496,9 @@ def optimize_nurbs(
     over the control points, the weights (W_00 fixed: scaling all weights is a gauge) and the
     interior knots. With ``parameters`` every residual evaluation first corrects the data
     parameters to the foot points (:func:`project_points`, warm-started), and the Jacobian is
-    projected onto the surface normal there: LM then minimises the orthogonal
-    distances, converging much faster than alternating fits and corrections.
+    projected mostly onto the surface normal there (``n nᵀ + 0.1 (I - n nᵀ)``): LM then
+    minimises the orthogonal distances, converging much faster than alternating fits and
+    corrections.
 
     Args:
         surface: starting surface (usually from :func:`fit_bspline`).
@@ -615,6 +513,8 @@ def optimize_nurbs(
         min_weight: lower bound on every weight (> 0).
         min_knot_gap: knot gap below which the penalty acts (parameter units, > 0).
         penalty: alpha of eq. 14 (seed: ~1e10).
+        weight_constraint: ``"bound"`` (hard lower bound ``min_weight``, default) or
+            ``"penalty"`` (the seed's ``alpha R(w - min_weight)`` rows, unbounded weights).
         tolerance: relative tolerance on cost, step and gradient (scipy's ftol/xtol/gtol).
 
     Returns:
@@ -632,6 +532,10 @@ def optimize_nurbs(
     dom = surface.domain
     if np.any(uvk < dom[:, 0] - 1e-12) or np.any(uvk > dom[:, 1] + 1e-12):
         raise ValidationError("`uv` must lie inside the surface's parameter domain")
+    if weight_constraint not in ("bound", "penalty"):
+        raise ValidationError(
+            f"`weight_constraint` must be 'bound' or 'penalty', got {weight_constraint!r}"
+        )
     if weights and surface.weights.min() < min_weight:
         raise ValidationError(f"the starting weights must be >= `min_weight` ({min_weight})")
     start_uv = np.clip(uvk, dom[:, 0], dom[:, 1])
@@ -654,6 +558,7 @@ def optimize_nurbs(
             min_weight=min_weight,
             min_knot_gap=min_knot_gap,
             penalty=penalty,
+            weight_penalty=weight_constraint == "penalty",
         )
         r1 = prob.residuals(prob.x0)
         before = 0.5 * float(r1 @ r1)
@@ -717,7 +622,6 @@ class NurbsFit:
     smoothing: float = 0.0
     message: str = ""
     unit: str | None = None
-    extra: Mapping[str, Any] = field(default_factory=dict)
 
     def metrics(self) -> dict[str, Any]:
         """Plain-JSON summary (``unit`` key names the unit of the distances)."""
@@ -740,24 +644,45 @@ class NurbsFit:
         }
 
 
+def _grid_uv(G: np.ndarray) -> np.ndarray:
+    u, v = parameterize_grid(G)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    return np.column_stack([uu.ravel(), vv.ravel()])
+
+
+def _mesh_grid(mesh: Mesh) -> tuple[np.ndarray | None, str]:
+    """Parameters from a grid mesh's ``grid_index``: (n, 2) (row, col), or (n,) flat
+    ``row * w + col`` with ``meta["grid_shape"] = (h, w)`` (``surface.grid_mesh``)."""
+    gi = mesh.vertex_attributes.get("grid_index")
+    if gi is None:
+        return None, "plane"
+    idx = np.asarray(gi)
+    shape = mesh.meta.get("grid_shape")
+    if idx.ndim == 1 and shape is not None and len(shape) == 2:
+        h, w = int(shape[0]), int(shape[1])
+        if len(idx) == h * w and np.array_equal(idx, np.arange(h * w)) and min(h, w) >= 2:
+            return _grid_uv(np.asarray(mesh.vertices).reshape(h, w, 3)), "grid"
+        idx = np.column_stack(np.divmod(idx.astype(np.int64), w))
+    if idx.ndim != 2 or idx.shape[1] != 2:
+        return None, "plane"
+    ij = idx.astype(np.float64)
+    lo, hi = ij.min(axis=0), ij.max(axis=0)
+    if not np.all(hi > lo):
+        return None, "plane"
+    return (ij - lo) / (hi - lo), "grid_index"
+
+
 def _data(data: Any) -> tuple[np.ndarray, np.ndarray | None, str | None, str]:
     """Points, parameters from the data's structure (or None), unit, parameterisation name."""
     if isinstance(data, Mesh):
-        gi = data.vertex_attributes.get("grid_index")
-        if gi is not None and np.asarray(gi).ndim == 2 and np.asarray(gi).shape[1] == 2:
-            ij = np.asarray(gi, dtype=np.float64)
-            lo, hi = ij.min(axis=0), ij.max(axis=0)
-            if np.all(hi > lo):
-                return np.asarray(data.vertices), (ij - lo) / (hi - lo), data.unit, "grid_index"
-        return np.asarray(data.vertices), None, data.unit, "plane"
+        uv, how = _mesh_grid(data)
+        return np.asarray(data.vertices), uv, data.unit, how
     if isinstance(data, PointCloud):
         return np.asarray(data.points), None, data.unit, "plane"
     arr = np.asarray(data)
     if arr.ndim == 3:
         G = check_array(arr, "data", shape=(None, None, 3), dtype=np.float64)
-        u, v = parameterize_grid(G)
-        uu, vv = np.meshgrid(u, v, indexing="ij")
-        return G.reshape(-1, 3), np.column_stack([uu.ravel(), vv.ravel()]), None, "grid"
+        return G.reshape(-1, 3), _grid_uv(G), None, "grid"
     return check_array(arr, "data", shape=(None, 3), dtype=np.float64), None, None, "plane"
 
 
@@ -774,12 +699,16 @@ def fit_nurbs(
     optimize_parameters: bool = True,
     optimize_knots: bool = True,
     max_iterations: int = 50,
+    weight_constraint: str = "bound",
 ) -> NurbsFit:
     """Fit a NURBS surface to a grid, a grid mesh or a cloud (seed 004, eq. 9-15).
 
     Args:
-        data: (r, c, 3) float64 grid of points, a ``Mesh`` (vertex attribute ``grid_index``
-            (n, 2) int64 used when present), a ``PointCloud``, or (n, 3) float64 points.
+        data: (r, c, 3) float64 grid of points, a ``Mesh`` (its vertex attribute
+            ``grid_index`` is used when present: (n, 2) int64 (row, col), or (n,) int64
+            ``row * w + col`` with ``meta["grid_shape"]``, as ``surface.grid_mesh`` writes; a
+            complete grid gets chord-length parameters), a ``PointCloud``, or (n, 3) float64
+            points in any length unit.
         degree: p or (p, q) in 1 .. MAX_DEGREE.
         n_control: control points per direction, nu or (nu, nv).
         uv: (n, 2) float64 parameters to use instead of the automatic parameterisation.
@@ -789,7 +718,8 @@ def fit_nurbs(
         optimize: run the Levenberg-Marquardt refinement after the linear fit.
         optimize_weights, optimize_parameters, optimize_knots: what LM varies (control points
             always).
-        max_iterations: LM budget (residual evaluations).
+        max_iterations: LM budget (residual evaluations a round).
+        weight_constraint: ``"bound"`` or the seed's ``"penalty"`` (see :func:`optimize_nurbs`).
 
     Returns:
         :class:`NurbsFit` with RMS / max before and after LM and the per-iteration cost.
@@ -838,6 +768,7 @@ def fit_nurbs(
         parameters=optimize_parameters,
         knots=optimize_knots,
         max_iterations=max_iterations,
+        weight_constraint=weight_constraint,
     )
     res = surface_residuals(opt.surface, points, opt.uv)
     return NurbsFit(
