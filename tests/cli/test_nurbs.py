@@ -77,10 +77,16 @@ def test_fit_writes_surface_sampled_mesh_and_metrics(
 
 def test_fit_without_optimization(app: typer.Typer, cloud_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "lin"
-    _run(app, ["fit", str(cloud_file), "--out", str(out), "--control", "5", "--no-optimize"])
+    _run(
+        app,
+        [
+            "fit", str(cloud_file), "--out", str(out), "--control", "5", "--no-optimize",
+            "--smoothing", "1e-4", "--knots", "uniform",
+        ],
+    )  # fmt: skip
     m = json.loads((out / "metrics.json").read_text())["nurbs_fit"]
     assert m["lm_iterations"] == 0 and m["rms"] == m["rms_before_lm"]
-    assert m["n_control"] == [5, 5]
+    assert m["n_control"] == [5, 5] and m["smoothing"] == 1e-4 and m["knots"] == "uniform"
 
 
 def test_fit_bad_input(app: typer.Typer, cloud_file: Path, tmp_path: Path) -> None:
@@ -93,6 +99,11 @@ def test_fit_bad_input(app: typer.Typer, cloud_file: Path, tmp_path: Path) -> No
         _run(app, ["fit", str(cloud_file), "--out", out, "--control", "30"])
     with pytest.raises(MeshwrightError, match="degree"):
         _run(app, ["fit", str(cloud_file), "--out", out, "--degree", "12"])
+    with pytest.raises(MeshwrightError, match="weight_constraint"):
+        _run(
+            app,
+            ["fit", str(cloud_file), "--out", out, "--control", "4", "--weight-constraint", "x"],
+        )
     with pytest.raises(FormatError, match="no such file"):
         _run(app, ["fit", str(tmp_path / "missing.ply"), "--out", out])
 

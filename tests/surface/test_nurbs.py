@@ -89,6 +89,7 @@ def test_lm_lowers_the_rms_to_the_noise_on_a_plane_parameterised_cloud() -> None
     assert m["lm_cost_history"] == list(fit.history)
 
 
+@pytest.mark.slow
 def test_lm_recovers_the_rational_quarter_cylinder() -> None:
     """A parabola cannot be a circle; the LM over weights and parameters makes it one."""
     r = 10.0
@@ -103,6 +104,15 @@ def test_lm_recovers_the_rational_quarter_cylinder() -> None:
     assert w[1] ** 2 / (w[0] * w[2]) == pytest.approx(0.5, rel=5e-3)
     mesh = sample_mesh(fit.surface, 40, 3)
     assert np.abs(np.hypot(mesh.vertices[:, 0], mesh.vertices[:, 1]) - r).max() < 1e-5 * r
+    # the seed's penalty on the weights instead of the bound: slower (measured 1.5e-6 R after
+    # the same budget, against 4e-8 R), weights still positive
+    seed_way = fit_nurbs(
+        pts, degree=(2, 1), n_control=(3, 2), uv=uv, optimize_knots=False,
+        weight_constraint="penalty",
+    )  # fmt: skip
+    assert seed_way.rms < 1e-4 * r and seed_way.surface.weights.min() > 0
+    with pytest.raises(ValidationError, match="weight_constraint"):
+        fit_nurbs(pts, degree=(2, 1), n_control=(3, 2), weight_constraint="soft")
 
 
 def test_grid_input_uses_chord_length_parameters() -> None:

@@ -77,6 +77,21 @@ def fit_command(
     iterations: Annotated[
         int, typer.Option("--iterations", min=1, help="LM evaluations per round.")
     ] = 20,
+    weight_constraint: Annotated[
+        str,
+        typer.Option(
+            "--weight-constraint",
+            help="Keep LM weights positive by a hard bound (bound) or seed 004's penalty.",
+        ),
+    ] = "bound",
+    smoothing: Annotated[
+        float | None,
+        typer.Option(
+            "--smoothing",
+            help="Relative control-net regularisation of the linear fit (>= 0, unitless); "
+            "default: none, or 1e-6 when some knot spans hold no data.",
+        ),
+    ] = None,
     samples: Annotated[
         str,
         typer.Option("--samples", help="Sampled mesh resolution 'N' or 'N,M' (u, v), each >= 2."),
@@ -97,6 +112,8 @@ def fit_command(
         knots=knots,
         optimize=optimize,
         max_iterations=iterations,
+        weight_constraint=weight_constraint,
+        smoothing=smoothing,
     )
     mesh = sample_mesh(fit.surface, *n_samples)
     out.mkdir(parents=True, exist_ok=True)
@@ -106,7 +123,13 @@ def fit_command(
     metrics = fit.metrics()
     for key in ("rms_before_lm", "max_before_lm", "rms", "max"):
         metrics[key] = quantity(metrics[key], unit)
-    metrics.update(input=str(src), optimize=optimize, knots=knots, samples=list(n_samples))
+    metrics.update(
+        input=str(src),
+        optimize=optimize,
+        knots=knots,
+        weight_constraint=weight_constraint,
+        samples=list(n_samples),
+    )
     metrics_path = write_metrics({"nurbs_fit": metrics}, out / "metrics.json")
     typer.echo(
         f"nurbs fit: {len(fit.residuals)} points, {n_control[0]} x {n_control[1]} control "
