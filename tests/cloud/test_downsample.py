@@ -182,3 +182,17 @@ def test_bad_counts(scene_cloud: PointCloud) -> None:
     with pytest.raises(ValidationError, match="`axes`"):
         grid_downsample(scene_cloud, 0.1, axes="yz")  # type: ignore[arg-type]
     assert o3d is not None
+
+
+def test_dense_numba_labels_equal_the_numpy_labels(scene_cloud: PointCloud) -> None:
+    from meshwright.cloud.downsample import _cell_labels, _dense_voxel_labels
+
+    p = scene_cloud.points
+    v = 0.05
+    origin = p.min(axis=0) - v / 2
+    dims = np.floor((p.max(axis=0) - origin) / v).astype(np.int64) + 1
+    groups, label, sizes = _dense_voxel_labels(p, origin, v, dims)
+    ref_groups, ref_label = _cell_labels(np.floor((p - origin) / v).astype(np.int64), dims)
+    assert groups == ref_groups
+    np.testing.assert_array_equal(label, ref_label)
+    np.testing.assert_array_equal(sizes, np.bincount(ref_label))

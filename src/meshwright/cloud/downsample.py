@@ -4,7 +4,11 @@
   voxel grid is Open3D's (``floor((p - (min - voxel / 2)) / voxel)``), so the result matches
   ``open3d.geometry.PointCloud.voxel_down_sample`` (same voxels, same centroids to rounding);
   here it is vectorised with ``np.unique`` on linear voxel keys and ``np.bincount`` sums,
-  and keeps every attribute, which Open3D cannot.
+  and keeps every attribute, which Open3D cannot. When the voxel grid is small enough for a
+  dense table (up to ~4 cells a point) a numba loop labels the points and sums the
+  coordinates in one pass each (written by hand: 2x faster than the numpy passes, which
+  lost to Open3D at coarse voxels); sums run in input order either way, so the results
+  are identical.
 - :func:`grid_downsample`: seed 001, 3.3.2 ("divide P into grids along the XY plane, keep the
   points whose Z matches the cell's average Z"): one point per XY cell, the one whose z is
   nearest the cell's mean z (the seed's equality test is read as "nearest", since exact
@@ -20,8 +24,10 @@ Each function returns ``(cloud, index)``; see each docstring for what ``index`` 
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal
 
+import numba
 import numpy as np
 
 from meshwright.core.checks import check_positive
@@ -67,6 +73,51 @@ def _cell_labels(cells: np.ndarray, dims: np.ndarray | None = None) -> tuple[int
         return int(remap[-1]) + 1, remap[key]
     uniq, label = np.unique(key, return_inverse=True)
     return len(uniq), label.ravel().astype(np.int64)
+
+
+@numba.njit(cache=True)
+def _dense_voxel_labels(
+    p: np.ndarray, origin: np.ndarray, voxel: float, dims: np.ndarray
+) -> tuple[int, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """Voxel labels of points (n, 3) on a dense grid: (groups g, label (n,), counts (g,)).
+
+    Cells are ``floor((p - origin) / voxel)``; labels are ordered by the linear cell key
+    (x fastest), as :func:`_cell_labels` orders them.
+    """
+    n = p.shape[0]
+    dx, dy = dims[0], dims[1]
+    count = np.zeros(dims[0] * dims[1] * dims[2], dtype=np.int64)
+    key = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        cx = math.floor((p[i, 0] - origin[0]) / voxel)
+        cy = math.floor((p[i, 1] - origin[1]) / voxel)
+        cz = math.floor((p[i, 2] - origin[2]) / voxel)
+        k = cx + dx * (cy + dy * cz)
+        key[i] = k
+        count[k] += 1
+    remap = np.empty(count.shape[0], dtype=np.int64)
+    sizes = np.empty(count.shape[0], dtype=np.int64)
+    g = 0
+    for c in range(count.shape[0]):
+        remap[c] = g
+        if count[c] > 0:
+            sizes[g] = count[c]
+            g += 1
+    for i in range(n):
+        key[i] = remap[key[i]]
+    return g, key, sizes[:g].copy()
+
+
+@numba.njit(cache=True)
+def _group_sums(
+    label: np.ndarray, groups: int, values: np.ndarray
+) -> np.ndarray:  # pragma: no cover
+    """Per-group sums of the rows of ``values`` (n, k), in input order: (groups, k) float64."""
+    out = np.zeros((groups, values.shape[1]), dtype=np.float64)
+    for i in range(label.shape[0]):
+        for j in range(values.shape[1]):
+            out[label[i], j] += values[i, j]
+    return out
 
 
 def _first_of_group(label: np.ndarray, groups: int) -> np.ndarray:
@@ -120,19 +171,28 @@ def voxel_downsample(cloud: PointCloud, voxel: float) -> tuple[PointCloud, np.nd
             f"`voxel` {v:g} is too small for a cloud of extent {extent:g}: "
             "more than 2^31 voxels along one axis"
         )
-    cells = np.floor((p - origin) / v).astype(np.int64)
     dims = np.floor((top - origin) / v).astype(np.int64) + 1
-    groups, label = _cell_labels(cells, dims)
-    counts = np.bincount(label, minlength=groups).astype(np.float64)
-    points = _group_mean(p, label, counts)
+    if float(np.prod(dims.astype(np.float64))) <= min(4.0 * len(p) + 1024.0, 2.0**27):
+        groups, label, sizes = _dense_voxel_labels(p, origin, v, dims)
+        counts = sizes.astype(np.float64)
+
+        def mean(values: np.ndarray) -> np.ndarray:
+            return _group_sums(label, groups, values) / counts[:, None]
+    else:
+        cells = np.floor((p - origin) / v).astype(np.int64)
+        groups, label = _cell_labels(cells, dims)
+        counts = np.bincount(label, minlength=groups).astype(np.float64)
+
+        def mean(values: np.ndarray) -> np.ndarray:
+            return _group_mean(values, label, counts)
+
+    points = mean(p)
     colors = None
     if cloud.colors is not None:
-        colors = np.clip(np.round(_group_mean(cloud.colors, label, counts)), 0, 255).astype(
-            np.uint8
-        )
+        colors = np.clip(np.round(mean(cloud.colors)), 0, 255).astype(np.uint8)
     normals = None
     if cloud.normals is not None:
-        normals = _group_mean(cloud.normals, label, counts)
+        normals = mean(cloud.normals)
         length = np.linalg.norm(normals, axis=1)
         normals = np.divide(normals, length[:, None], out=normals, where=length[:, None] > 0)
     attrs: dict[str, np.ndarray] = {}

@@ -194,6 +194,7 @@ def register_scans(
     seed: int = 0,
     max_gap_deg: float = 1.0,
     method: GlobalMethod = "auto",
+    retry_min_edges: int = 1,
 ) -> MultiScanResult:
     """Register N scans with no initial guess and no manual reference.
 
@@ -205,10 +206,14 @@ def register_scans(
         seed: RANSAC seed (runs repeat exactly; FGR needs none).
         method: pairwise coarse step (see :func:`register_global`): "auto" (default: FGR on
             every pair, then RANSAC on the failed pairs that :func:`pairs_to_retry` selects,
-            i.e. only where a scan is still poorly connected: as robust as RANSAC everywhere
-            on the bunny, about 2x faster because non-overlapping pairs skip RANSAC), "ransac"
-            (RANSAC on every pair) or "fgr" (FGR only: fastest, but it missed a true pair
-            once the scans were rotated); wrong coarse estimates are caught by the checks.
+            i.e. only where a scan is still poorly connected: non-overlapping pairs, where
+            RANSAC runs all its iterations, are not retried once both sides are connected),
+            "ransac" (RANSAC on every pair) or "fgr" (FGR only: it missed a true pair once
+            the scans were rotated, leaving a scan unplaced); wrong coarse estimates of any
+            are caught by the pairwise checks.
+        retry_min_edges: with "auto", failed pairs of a scan with fewer trusted pairs than
+            this are retried by RANSAC (1: only to connect scans; 2: also to give every
+            scan a second, redundant pair, 2.4x the time on the six bunny scans).
         max_gap_deg: a used edge whose relative pose disagrees with the optimised poses by
             more than this (degrees) or by more than one voxel is reported as inconsistent.
 
@@ -242,7 +247,8 @@ def register_scans(
     for i, j in track(cand, "registering pairs"):
         results[(i, j)] = register_prepared(prepared[j], prepared[i], seed=seed, method=first)
     if method == "auto":
-        for i, j in track(pairs_to_retry(n, results), "RANSAC on unresolved pairs"):
+        retry = pairs_to_retry(n, results, min_edges=retry_min_edges)
+        for i, j in track(retry, "RANSAC on unresolved pairs"):
             results[(i, j)] = register_prepared(prepared[j], prepared[i], seed=seed)
     # result (i, j) maps scan j into scan i
     good = [(j, i, r) for (i, j), r in results.items() if r.ok]
