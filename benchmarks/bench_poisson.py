@@ -68,10 +68,15 @@ def run_one(method: str, cloud_file: Path, depth: int, data: Path) -> dict[str, 
     arrays = np.load(cloud_file)
     points, normals = arrays["points"], arrays["normals"]
     if method == "meshwright":
+        import open3d  # noqa: F401  (loaded before timing, as in the Open3D run)
+
         from meshwright.core.pointcloud import PointCloud
         from meshwright.surface.poisson import poisson_mesh
 
         cloud = PointCloud(points, normals=normals, unit="m")
+        # warm-up on 2,000 points: loads the modules poisson_mesh imports lazily, so their
+        # memory is not counted as the method's (the Open3D run loads only open3d)
+        poisson_mesh(cloud.select(np.arange(0, len(cloud), len(cloud) // 2000)), depth=5)
         base = _peak_mib()
         t0 = time.perf_counter()
         mesh, _ = poisson_mesh(cloud, depth=depth)
