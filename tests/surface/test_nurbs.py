@@ -90,6 +90,22 @@ def test_lm_lowers_the_rms_to_the_noise_on_a_plane_parameterised_cloud() -> None
 
 
 @pytest.mark.slow
+def test_lm_on_a_subset_reaches_the_noise_on_every_point() -> None:
+    true = known_surface(seed=4, shape=(5, 5))
+    rng = np.random.default_rng(6)
+    sigma = 0.02
+    pts = evaluate(true, rng.uniform(0, 1, (1600, 2))) + rng.normal(0, sigma, (1600, 3))
+    fit = fit_nurbs(PointCloud(pts, unit="mm"), n_control=(5, 5), max_iterations=20,
+                    max_lm_points=400)  # fmt: skip
+    # reported over all 1600 points, each at its foot point on the refined surface
+    assert fit.residuals.shape == (1600,) and fit.uv.shape == (1600, 2)
+    assert fit.rms < 0.5 * fit.rms_linear
+    assert fit.rms < 1.2 * sigma
+    with pytest.raises(ValidationError, match="max_lm_points"):
+        fit_nurbs(PointCloud(pts), n_control=(5, 5), max_lm_points=10)
+
+
+@pytest.mark.slow
 def test_lm_recovers_the_rational_quarter_cylinder() -> None:
     """A parabola cannot be a circle; the LM over weights and parameters makes it one."""
     r = 10.0

@@ -96,6 +96,15 @@ def fit_command(
         str,
         typer.Option("--samples", help="Sampled mesh resolution 'N' or 'N,M' (u, v), each >= 2."),
     ] = "60,60",
+    max_lm_points: Annotated[
+        int,
+        typer.Option(
+            "--max-lm-points",
+            min=4,
+            help="LM refines on a random subset of this many points; the linear fit and the "
+            "reported RMS use all points.",
+        ),
+    ] = 5000,
 ) -> None:
     """Fit a NURBS surface; write its control net (JSON), a sampled mesh and the fit RMS."""
     from meshwright.io import save
@@ -114,6 +123,7 @@ def fit_command(
         max_iterations=iterations,
         weight_constraint=weight_constraint,
         smoothing=smoothing,
+        max_lm_points=max_lm_points,
     )
     mesh = sample_mesh(fit.surface, *n_samples)
     out.mkdir(parents=True, exist_ok=True)

@@ -686,6 +686,23 @@ def _data(data: Any) -> tuple[np.ndarray, np.ndarray | None, str | None, str]:
     return check_array(arr, "data", shape=(None, 3), dtype=np.float64), None, None, "plane"
 
 
+def _spread_subset(uv: np.ndarray, m: int, seed: int) -> np.ndarray:
+    """(m,) sorted indices spread over the parameter domain: one point per cell of a
+    ceil(sqrt(m))^2 grid over ``uv`` (so the domain's edges are covered), topped up at random."""
+    k = max(1, math.isqrt(m))
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    cells = np.floor((uv - lo) / np.where(hi > lo, hi - lo, 1.0) * k).clip(0, k - 1)
+    key = cells[:, 0].astype(np.int64) * k + cells[:, 1].astype(np.int64)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(uv))  # a random representative of each cell
+    _, first = np.unique(key[order], return_index=True)
+    chosen = order[first][:m]
+    if len(chosen) < m:
+        rest = np.setdiff1d(np.arange(len(uv)), chosen)
+        chosen = np.concatenate([chosen, rng.choice(rest, m - len(chosen), replace=False)])
+    return np.sort(chosen)
+
+
 def fit_nurbs(
     data: Mesh | PointCloud | Any,
     *,
@@ -700,6 +717,8 @@ def fit_nurbs(
     optimize_knots: bool = True,
     max_iterations: int = 50,
     weight_constraint: str = "bound",
+    max_lm_points: int | None = 5000,
+    seed: int = 0,
 ) -> NurbsFit:
     """Fit a NURBS surface to a grid, a grid mesh or a cloud (seed 004, eq. 9-15).
 
@@ -720,6 +739,12 @@ def fit_nurbs(
             always).
         max_iterations: LM budget (residual evaluations a round).
         weight_constraint: ``"bound"`` or the seed's ``"penalty"`` (see :func:`optimize_nurbs`).
+        max_lm_points: LM runs on a subset of this many points when there are more, spread
+            over the parameter domain (None: all; the LM cost grows with the points, the
+            linear fit always uses all).
+            The residuals and RMS reported are over every point, each at its foot point on
+            the refined surface.
+        seed: seeds that subset.
 
     Returns:
         :class:`NurbsFit` with RMS / max before and after LM and the per-iteration cost.
@@ -760,20 +785,38 @@ def fit_nurbs(
             lin, frozen(np.array(params)), frozen(res_lin), rms_lin, max_lin, rms_lin, max_lin,
             parameterization=how, smoothing=used, message="LM not run", unit=unit,
         )  # fmt: skip
+    subset: np.ndarray | None = None
+    if max_lm_points is not None:
+        if int(max_lm_points) < nu * nv:
+            raise ValidationError(
+                f"`max_lm_points` must be at least the {nu * nv} control points, "
+                f"got {max_lm_points}"
+            )
+        if len(points) > int(max_lm_points):
+            subset = _spread_subset(params, int(max_lm_points), seed)
     opt = optimize_nurbs(
         lin,
-        points,
-        params,
+        points if subset is None else points[subset],
+        params if subset is None else params[subset],
         weights=optimize_weights,
         parameters=optimize_parameters,
         knots=optimize_knots,
         max_iterations=max_iterations,
         weight_constraint=weight_constraint,
     )
-    res = surface_residuals(opt.surface, points, opt.uv)
+    if subset is None:
+        uv_all = np.asarray(opt.uv)
+    else:  # foot points of the others, started from the nearest refined point's parameters
+        from scipy.spatial import cKDTree
+
+        _, nearest = cKDTree(points[subset]).query(points, k=1)
+        uv_all, _ = project_points(opt.surface, points, np.asarray(opt.uv)[nearest])
+        uv_all = np.array(uv_all)
+        uv_all[subset] = opt.uv
+    res = surface_residuals(opt.surface, points, uv_all)
     return NurbsFit(
         opt.surface,
-        opt.uv,
+        frozen(uv_all),
         frozen(res),
         float(np.sqrt(np.mean(res**2))),
         float(res.max()),
