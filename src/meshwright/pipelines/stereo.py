@@ -556,7 +556,12 @@ def process_pair(
     out["masks"].update(failures)
 
     # reprojection (seed h, eq. 9-11) into camera 0's frame ("world" of the chained rig)
+    # disparities below the searched range (or under 1 px: depth beyond f B) were not
+    # measured: refinement and hole filling can leave such values at image borders
     select = np.isfinite(disparity)
+    lowest = max(float(p.min_disparity), 1.0)
+    below = select & (disparity < lowest)
+    select &= ~below
     if config.mask_method != "none":
         select &= masks[config.mask_method]
     if config.cloud_pixels == "reliable":
@@ -564,7 +569,11 @@ def process_pair(
     cloud = disparity_to_points(disparity, rig, image=left, mask=select, frame="world")
     cloud = cloud.replace(unit=config.unit)
     save(cloud, run.path(f"clouds/{name}.ply"))
-    out["cloud"] = {"points": len(cloud), "behind_camera": int(cloud.meta.get("behind", 0))}
+    out["cloud"] = {
+        "points": len(cloud),
+        "behind_camera": int(cloud.meta.get("behind", 0)),
+        "below_search_range": int(below.sum()),
+    }
     return _Pair(cloud, out)
 
 
