@@ -65,7 +65,7 @@ def test_delaunay_with_filters_writes_mesh_and_metrics(app: typer.Typer, tmp_pat
     )
     mesh = load(out)
     assert isinstance(mesh, Mesh)
-    assert "triangles" in text
+    assert f"{mesh.n_faces} faces" in text
     metrics = json.loads((out.parent / "metrics.json").read_text())["delaunay"]
     assert metrics["n_faces"] == mesh.n_faces
     assert metrics["n_points"] == 2000

@@ -9,28 +9,16 @@ The commands parse options, call :func:`meshwright.surface.resample.resample_mes
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
-from meshwright.core.errors import FormatError, ValidationError
-from meshwright.core.mesh import Mesh
-from meshwright.core.pointcloud import PointCloud
+from meshwright.cli.mesh_io import load_points, write_mesh_output
+from meshwright.core.errors import ValidationError
 
 _IN_HELP = "Input point cloud (or mesh: its vertices are used); any format meshwright reads."
 _OUT_HELP = "Output mesh file (.ply, .obj, .glb); metrics.json is written beside it."
 _PLANE_HELP = "Projection plane: 'fit' (least-squares plane), 'xy', or a normal 'nx,ny,nz'."
-
-
-def _load_points(path: Path) -> PointCloud:
-    from meshwright.io import load
-
-    obj = load(path)
-    if isinstance(obj, Mesh):
-        return obj.to_pointcloud()
-    if not isinstance(obj, PointCloud):
-        raise FormatError(f"holds a {type(obj).__name__}, not a point cloud or mesh", path=path)
-    return obj
 
 
 def _plane(text: str) -> str | list[float]:
@@ -45,16 +33,6 @@ def _plane(text: str) -> str | list[float]:
     if len(values) != 3:
         raise ValidationError(f"`--plane` normal needs 3 comma-separated numbers, got {text!r}")
     return values
-
-
-def _finish(mesh: Mesh, out: Path, section: str, metrics: dict[str, Any]) -> None:
-    from meshwright.io import save
-    from meshwright.report.metrics import write_metrics
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save(mesh, out)
-    path = write_metrics({section: metrics}, out.parent / "metrics.json")
-    typer.echo(f"wrote {out} ({mesh.n_vertices} vertices, {mesh.n_faces} faces) and {path}")
 
 
 def resample_command(
@@ -83,7 +61,7 @@ def resample_command(
     """Regular resampling mesh with noise reduction (seed 000)."""
     from meshwright.surface.resample import resample_mesh
 
-    cloud = _load_points(src)
+    cloud = load_points(src)
     mesh, stats = resample_mesh(
         cloud, spacing=spacing, deviation=deviation, radius=radius, plane=_plane(plane)
     )
@@ -92,7 +70,7 @@ def resample_command(
         f"{stats.n_rejected} of {stats.n_points} points rejected, "
         f"deviation RMS {stats.deviation_rms:.4g} {cloud.unit or ''}".rstrip()
     )
-    _finish(mesh, out, "resample", {**stats.as_metrics(), "plane": plane})
+    write_mesh_output(mesh, out, "resample", {**stats.as_metrics(), "plane": plane})
 
 
 def adaptive_command(
@@ -117,7 +95,7 @@ def adaptive_command(
     """Two-step adaptive mesh: rough regular mesh, refined where the deviation is too large."""
     from meshwright.surface.adaptive import adaptive_mesh
 
-    cloud = _load_points(src)
+    cloud = load_points(src)
     mesh, stats = adaptive_mesh(
         cloud,
         max_deviation=max_deviation,
@@ -131,7 +109,7 @@ def adaptive_command(
         f"{len(stats.iterations) - 1} passes, max deviation {stats.max_deviation:.4g} "
         f"{cloud.unit or ''} ({state})"
     )
-    _finish(mesh, out, "adaptive", {**stats.as_metrics(), "plane": plane})
+    write_mesh_output(mesh, out, "adaptive", {**stats.as_metrics(), "plane": plane})
 
 
 def nodal_command(
@@ -154,13 +132,13 @@ def nodal_command(
     """Seed 004's nodal grid mesh (equilateral grid, nodal point repositioning A/B/C)."""
     from meshwright.surface.nodal import nodal_grid_mesh
 
-    cloud = _load_points(src)
+    cloud = load_points(src)
     mesh, stats = nodal_grid_mesh(cloud, spacing=spacing, plane=_plane(plane), depth=depth)
     typer.echo(
         f"nodal: {stats.n_nodes} nodes of {stats.n_grid_nodes}, {stats.n_faces} faces, "
         f"RMS {stats.rms:.4g} {cloud.unit or ''}".rstrip()
     )
-    _finish(mesh, out, "nodal", {**stats.as_metrics(), "plane": plane, "depth": depth})
+    write_mesh_output(mesh, out, "nodal", {**stats.as_metrics(), "plane": plane, "depth": depth})
 
 
 def register(app: typer.Typer) -> None:

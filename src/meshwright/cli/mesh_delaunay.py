@@ -20,9 +20,8 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
+from meshwright.cli.mesh_io import load_points, write_mesh_output
 from meshwright.core.errors import FormatError, ValidationError
-from meshwright.core.mesh import Mesh
-from meshwright.core.pointcloud import PointCloud
 
 _OUT_HELP = "Output mesh file (.ply, .obj, .glb); metrics.json is written beside it."
 
@@ -41,36 +40,15 @@ def _vector(text: str | None, option: str) -> np.ndarray | None:
     return np.array(values)
 
 
-def _load_points(path: Path) -> PointCloud:
-    from meshwright.io import load
-
-    obj = load(path)
-    if isinstance(obj, Mesh):
-        return obj.to_pointcloud()
-    if not isinstance(obj, PointCloud):
-        raise FormatError(f"holds a {type(obj).__name__}, not a point cloud", path=path)
-    return obj
-
-
 def _load_breaklines(path: Path) -> list[np.ndarray]:
     from meshwright.surface.breaklines import polylines_from_cloud
 
-    cloud = _load_points(path)
+    cloud = load_points(path)
     if "track_id" not in cloud.attributes:
         raise FormatError(
             "breaklines file has no polylines: give a seed 000 edge list (.edg)", path=path
         )
     return polylines_from_cloud(cloud)
-
-
-def _finish(mesh: Mesh, out: Path, section: str, metrics: dict[str, Any]) -> None:
-    from meshwright.io import save
-    from meshwright.report.metrics import write_metrics
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save(mesh, out)
-    path = write_metrics({section: metrics}, out.parent / "metrics.json")
-    typer.echo(f"wrote {out} ({mesh.n_vertices} vertices, {mesh.n_faces} triangles) and {path}")
 
 
 def delaunay_command(
@@ -122,7 +100,7 @@ def delaunay_command(
     if plane not in ("fit", "xy"):
         raise ValidationError(f"`--plane` must be 'fit' or 'xy', got {plane!r}")
     eye = _vector(viewpoint, "--viewpoint")
-    cloud = _load_points(src)
+    cloud = load_points(src)
     options: dict[str, Any] = {
         "plane": plane,
         "max_edge": max_edge,
@@ -150,7 +128,7 @@ def delaunay_command(
     )
     metrics: dict[str, Any] = {k: mesh.meta[k] for k in keys if k in mesh.meta}
     metrics.update(n_vertices=mesh.n_vertices, n_faces=mesh.n_faces, unit=cloud.unit)
-    _finish(mesh, out, "delaunay", metrics)
+    write_mesh_output(mesh, out, "delaunay", metrics)
 
 
 def _read_grid(path: Path) -> tuple[np.ndarray, np.ndarray | None, str | None]:
@@ -163,7 +141,7 @@ def _read_grid(path: Path) -> tuple[np.ndarray, np.ndarray | None, str | None]:
         end = head.find(b"end_header")
         if b"element range_grid" in (head if end < 0 else head[:end]):
             return read_range_grid(path), None, None
-    cloud = _load_points(path)
+    cloud = load_points(path)
     if "grid_shape" not in cloud.meta or "pixel_index" not in cloud.attributes:
         raise FormatError(
             "not an organised input: give a Cyberware PLY with a range_grid or an organised PCD "
@@ -195,7 +173,7 @@ def grid_command(
         "n_faces": mesh.n_faces,
         "unit": unit,
     }
-    _finish(mesh, out, "grid_mesh", metrics)
+    write_mesh_output(mesh, out, "grid_mesh", metrics)
 
 
 def register(app: typer.Typer) -> None:

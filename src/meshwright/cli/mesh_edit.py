@@ -9,34 +9,15 @@ print a short summary and write ``metrics.json`` beside OUT. They hold no algori
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
-from meshwright.core.errors import FormatError, ValidationError
-from meshwright.core.mesh import Mesh
+from meshwright.cli.mesh_io import load_mesh, write_mesh_output
+from meshwright.core.errors import ValidationError
 
 _IN_HELP = "Input triangle mesh file (PLY, OBJ, glTF, ...)."
 _OUT_HELP = "Output mesh file (suffix picks the format); metrics.json is written beside it."
-
-
-def _load_mesh(path: Path) -> Mesh:
-    from meshwright.io import load
-
-    obj = load(path)
-    if not isinstance(obj, Mesh):
-        raise FormatError(f"holds a {type(obj).__name__}, not a triangle mesh", path=path)
-    return obj
-
-
-def _finish(mesh: Mesh, out: Path, section: str, metrics: dict[str, Any]) -> None:
-    from meshwright.io import save
-    from meshwright.report.metrics import write_metrics
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save(mesh, out)
-    path = write_metrics({section: metrics}, out.parent / "metrics.json")
-    typer.echo(f"wrote {out} ({mesh.n_vertices} vertices, {mesh.n_faces} faces) and {path}")
 
 
 def fill_holes_command(
@@ -64,7 +45,7 @@ def fill_holes_command(
     """Close holes up to a size (fitted, faired patches) and report the holes left open."""
     from meshwright.surface.holes import fill_holes
 
-    mesh = _load_mesh(src)
+    mesh = load_mesh(src)
     result, report = fill_holes(
         mesh,
         max_hole_edges=max_hole_edges,
@@ -80,7 +61,7 @@ def fill_holes_command(
             typer.echo(
                 f"  left open: {hole.n_edges} edges, diameter {hole.diameter:.6g}: {hole.reason}"
             )
-    _finish(
+    write_mesh_output(
         result,
         out,
         "fill_holes",
@@ -115,13 +96,13 @@ def despike_command(
     """Move spike vertices back onto the plane of their neighbours (seed 000)."""
     from meshwright.surface.spikes import remove_spikes
 
-    mesh = _load_mesh(src)
+    mesh = load_mesh(src)
     result, report = remove_spikes(mesh, threshold=threshold, iterations=iterations)
     typer.echo(
         f"despike: {report.n_fixed} of {mesh.n_vertices} vertices moved back "
         f"(threshold {report.threshold:.3g}, {report.passes} passes)"
     )
-    _finish(result, out, "despike", {"unit": mesh.unit, **report.to_dict()})
+    write_mesh_output(result, out, "despike", {"unit": mesh.unit, **report.to_dict()})
 
 
 def smooth_command(
@@ -152,7 +133,7 @@ def smooth_command(
         raise ValidationError(f"`--method` must be taubin or laplacian, got {method!r}")
     if weights not in ("uniform", "cotangent"):
         raise ValidationError(f"`--weights` must be uniform or cotangent, got {weights!r}")
-    mesh = _load_mesh(src)
+    mesh = load_mesh(src)
     result, report = smooth_mesh(
         mesh,
         method=method,  # type: ignore[arg-type]
@@ -166,7 +147,7 @@ def smooth_command(
         f"smooth ({method}, {iterations} iterations): max displacement "
         f"{summary['max_displacement']:.6g}, {report.n_clamped} vertices at the tolerance"
     )
-    _finish(result, out, "smooth", {"unit": mesh.unit, **summary})
+    write_mesh_output(result, out, "smooth", {"unit": mesh.unit, **summary})
 
 
 def decimate_command(
@@ -191,7 +172,7 @@ def decimate_command(
 
     if (target_faces is None) == (ratio is None):
         raise ValidationError("give exactly one of `--target-faces` and `--ratio`")
-    mesh = _load_mesh(src)
+    mesh = load_mesh(src)
     result, report = decimate(
         mesh, target_faces=target_faces, ratio=ratio, preserve_border=preserve_border
     )
@@ -200,7 +181,7 @@ def decimate_command(
         f"decimate: {report.n_faces_in} -> {report.n_faces_out} faces; deviation rms "
         f"{report.deviation['rms']:.6g}, max {report.hausdorff:.6g} {unit}"
     )
-    _finish(result, out, "decimate", {"unit": mesh.unit, **report.to_dict()})
+    write_mesh_output(result, out, "decimate", {"unit": mesh.unit, **report.to_dict()})
 
 
 def register(app: typer.Typer) -> None:

@@ -14,43 +14,8 @@ from typing import Annotated, Any
 
 import typer
 
-from meshwright.core.errors import FormatError, ValidationError
-from meshwright.core.mesh import Mesh
-from meshwright.core.pointcloud import PointCloud
-
-
-def _floats(text: str, option: str, count: int | None = None) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise ValidationError(f"`{option}` must be comma-separated numbers, got {text!r}") from None
-    if count is not None and len(values) != count:
-        raise ValidationError(
-            f"`{option}` needs {count} comma-separated numbers, got {len(values)}"
-        )
-    return values
-
-
-def _load_points(path: Path) -> PointCloud:
-    from meshwright.io import load
-
-    obj = load(path)
-    if isinstance(obj, Mesh):
-        normals = obj.computed_vertex_normals() if obj.n_faces else obj.vertex_normals
-        return obj.to_pointcloud().replace(normals=normals)
-    if not isinstance(obj, PointCloud):
-        raise FormatError(f"holds a {type(obj).__name__}, not a point cloud or mesh", path=path)
-    return obj
-
-
-def _finish(mesh: Mesh, out: Path, section: str, metrics: dict[str, Any]) -> None:
-    from meshwright.io import save
-    from meshwright.report.metrics import write_metrics
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save(mesh, out)
-    path = write_metrics({section: metrics}, out.parent / "metrics.json")
-    typer.echo(f"wrote {out} ({mesh.n_vertices} vertices, {mesh.n_faces} faces) and {path}")
+from meshwright.cli.mesh_io import load_points, parse_floats, write_mesh_output
+from meshwright.core.errors import ValidationError
 
 
 def _length(value: float | None, unit: str | None) -> Any:
@@ -111,8 +76,8 @@ def poisson_command(
 
     if trim not in TRIM_MODES:
         raise ValidationError(f"`--trim` must be one of {', '.join(TRIM_MODES)}, got {trim!r}")
-    vp = None if viewpoint is None else _floats(viewpoint, "--viewpoint", 3)
-    cloud = _load_points(src)
+    vp = None if viewpoint is None else parse_floats(viewpoint, "--viewpoint", 3)
+    cloud = load_points(src, face_normals=True)
     mesh, info = poisson_mesh(
         cloud,
         depth=depth,
@@ -131,7 +96,7 @@ def poisson_command(
     for key in ("spacing", "voxel_size", "max_distance"):
         metrics[key] = _length(metrics[key], unit)
     metrics["viewpoint"] = vp
-    _finish(mesh, out, "poisson", metrics)
+    write_mesh_output(mesh, out, "poisson", metrics)
 
 
 def bpa_command(
@@ -149,9 +114,9 @@ def bpa_command(
     """Ball pivoting (Open3D): triangles through the points themselves, holes where sparse."""
     from meshwright.surface.ball_pivoting import ball_pivoting_mesh
 
-    r = None if radii is None else _floats(radii, "--radii")
-    vp = None if viewpoint is None else _floats(viewpoint, "--viewpoint", 3)
-    cloud = _load_points(src)
+    r = None if radii is None else parse_floats(radii, "--radii")
+    vp = None if viewpoint is None else parse_floats(viewpoint, "--viewpoint", 3)
+    cloud = load_points(src, face_normals=True)
     mesh = ball_pivoting_mesh(cloud, radii=r, viewpoint=vp)
     stats = dict(mesh.meta["ball_pivoting"])
     typer.echo(
@@ -169,7 +134,7 @@ def bpa_command(
         "n_unused_points": stats["n_unused_points"],
         "unit": unit,
     }
-    _finish(mesh, out, "bpa", metrics)
+    write_mesh_output(mesh, out, "bpa", metrics)
 
 
 def register(app: typer.Typer) -> None:

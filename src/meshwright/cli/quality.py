@@ -13,18 +13,10 @@ from typing import Annotated, Any
 
 import typer
 
+from meshwright.cli.mesh_io import load_mesh
 from meshwright.core.errors import FormatError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
-
-
-def _load_mesh(path: Path) -> Mesh:
-    from meshwright.io import load
-
-    obj = load(path)
-    if not isinstance(obj, Mesh):
-        raise FormatError(f"holds a {type(obj).__name__}, not a triangle mesh", path=path)
-    return obj
 
 
 def _load_reference(path: Path) -> Mesh | PointCloud:
@@ -104,7 +96,7 @@ def quality_command(
     from meshwright.report.metrics import write_metrics
     from meshwright.surface.quality import mesh_quality
 
-    mesh = _load_mesh(mesh_path)
+    mesh = load_mesh(mesh_path)
     ref = None if reference is None else _load_reference(reference)
     report = mesh_quality(
         mesh, angle_threshold=math.radians(angle_threshold), reference=ref, deviation_bins=bins
