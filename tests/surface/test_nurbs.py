@@ -20,13 +20,13 @@ from meshwright.io import load
 from meshwright.surface.bspline import NurbsSurface, basis_matrix, evaluate, sample_mesh
 from meshwright.surface.nurbs import (
     fit_bspline,
-    fit_nurbs,
     optimize_nurbs,
     parameterize_grid,
     parameterize_plane,
     project_points,
     surface_residuals,
 )
+from meshwright.surface.nurbs_fit import fit_nurbs
 
 
 def known_surface(seed: int = 1, shape: tuple[int, int] = (6, 5)) -> NurbsSurface:

@@ -1,6 +1,6 @@
 """``meshwright nurbs fit``: seed 004's NURBS surface fit of a grid mesh or a cloud.
 
-The command parses options, calls :func:`meshwright.surface.nurbs.fit_nurbs`, writes
+The command parses options, calls :func:`meshwright.surface.nurbs_fit.fit_nurbs`, writes
 ``DIR/surface.json`` (control net, weights, knots, degrees, unit), ``DIR/sampled.ply`` (the
 surface sampled to a mesh) and ``DIR/metrics.json`` (RMS and max residual before / after
 Levenberg-Marquardt, per-iteration cost), and prints a short summary. No algorithm of its own.
@@ -109,7 +109,8 @@ def fit_command(
     """Fit a NURBS surface; write its control net (JSON), a sampled mesh and the fit RMS."""
     from meshwright.io import save
     from meshwright.report.metrics import quantity, write_metrics
-    from meshwright.surface.nurbs import fit_nurbs, sample_mesh, write_surface_json
+    from meshwright.surface.bspline import sample_mesh, write_surface_json
+    from meshwright.surface.nurbs_fit import fit_nurbs
 
     n_control = _ints(control, "--control")
     n_samples = _ints(samples, "--samples")

@@ -29,7 +29,8 @@ from meshwright.surface.grid_mesh import cloud_to_grid, organised_grid_mesh
 from meshwright.surface.holes import Hole, HoleFillReport, fill_holes
 from meshwright.surface.implicit import ImplicitGrid, marching_cubes, mesh_implicit, sample_implicit
 from meshwright.surface.nodal import NodalStats, nodal_grid_mesh
-from meshwright.surface.nurbs import NurbsFit, fit_bspline, fit_nurbs, optimize_nurbs
+from meshwright.surface.nurbs import fit_bspline, optimize_nurbs
+from meshwright.surface.nurbs_fit import NurbsFit, fit_nurbs
 from meshwright.surface.poisson import PoissonInfo, poisson_mesh
 from meshwright.surface.quality import QualityReport, mesh_quality, min_angle_reliability
 from meshwright.surface.remesh import RemeshResult, isotropic_remesh
