@@ -19,6 +19,7 @@ from meshwright.core.errors import DegenerateGeometryError, ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.surface.poisson import check_surface_cloud, mean_spacing, oriented_normals
+from meshwright.surface.topology import edge_face_counts
 
 DEFAULT_RADIUS_FACTORS: tuple[float, ...] = (1.0, 2.0, 4.0)
 
@@ -42,11 +43,7 @@ def boundary_edge_count(faces: np.ndarray) -> int:
     Returns:
         the count (0 for a closed surface).
     """
-    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    if len(f) == 0:
-        return 0
-    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
+    _, counts = edge_face_counts(np.asarray(faces, dtype=np.int64).reshape(-1, 3))
     return int(np.count_nonzero(counts == 1))
 
 
