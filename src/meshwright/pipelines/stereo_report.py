@@ -430,7 +430,7 @@ def drop_non_manifold_faces(mesh: Any, entry: dict[str, Any]) -> Any:
     n = np.int64(max(mesh.n_vertices, 1))
     corners = np.stack([f, np.roll(f, -1, axis=1)], axis=2)  # (m, 3, 2) the faces' edges
     face_keys = corners.min(axis=2) * n + corners.max(axis=2)
-    hit = np.isin(face_keys, bad.min(axis=1) * n + bad.max(axis=1)).any(axis=1)
+    hit = np.asarray(np.isin(face_keys, bad.min(axis=1) * n + bad.max(axis=1)).any(axis=1))
     entry["non_manifold_faces_removed"] = int(hit.sum())
     return keep_faces(mesh, ~hit)
 
