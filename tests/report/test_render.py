@@ -65,6 +65,23 @@ def test_cube_iso_is_framed_centred_and_not_blank(backend: str) -> None:
     assert _near(image[int(0.2 * H), W // 2], BLUE)
 
 
+def test_far_stray_points_do_not_shrink_the_framed_object() -> None:
+    rng = np.random.default_rng(0)
+    body = rng.uniform(-0.5, 0.5, (5000, 3))
+    stray = rng.uniform(-1.0, 1.0, (10, 3)) * 1e6  # reprojection outliers, far background
+    colors = np.full((5010, 3), 200, dtype=np.uint8)
+    image = render(
+        PointCloud(np.vstack([body, stray]), colors),
+        width=W,
+        height=H,
+        backend="software",
+        point_size=2.0,
+    )
+    # the cube of points covers a good part of the picture, as it would alone (framed on
+    # everything it would be a dot: the stray points are a million times farther out)
+    assert silhouette(image).mean() > 0.15
+
+
 @pytest.mark.parametrize(
     ("view", "color"),
     [

@@ -51,6 +51,7 @@ __all__ = ["BACKENDS", "View", "backend_for", "parse_view", "render", "render_to
 BACKENDS = ("auto", "egl", "software")
 GREY = 0.72
 _MAX_FRAMING_POINTS = 400_000
+_MIN_ROBUST_FRAMING = 1000  # fewer points than this are always framed whole
 _MAX_SIZE = 8192
 
 
@@ -178,11 +179,27 @@ def _cloud_colors(
 
 
 def _framing_points(points: np.ndarray) -> np.ndarray:
-    if points.shape[0] <= _MAX_FRAMING_POINTS:
+    """The points the view is framed on: all of them, except far stray points.
+
+    When the full bounding box is more than 3x the box of the central 99 % of the points
+    along some axis (a far background, reprojection outliers), points more than half the
+    central extent outside the central box are left out of the framing (not of the picture),
+    so the object fills the view.
+    """
+    step = max(1, int(np.ceil(points.shape[0] / _MAX_FRAMING_POINTS)))
+    sample = points[::step]
+    if len(sample) >= _MIN_ROBUST_FRAMING:
+        lo, hi = np.percentile(sample, [0.5, 99.5], axis=0)
+        central = np.maximum(hi - lo, 1e-12 * np.abs(hi).max(initial=1.0))
+        full = points.max(axis=0) - points.min(axis=0)
+        if np.any(full > 3.0 * central):
+            margin = 0.5 * central.max()
+            inside = np.all((sample >= lo - margin) & (sample <= hi + margin), axis=1)
+            return sample[inside]
+    if step == 1:
         return points
-    step = int(np.ceil(points.shape[0] / _MAX_FRAMING_POINTS))
     extremes = np.concatenate([points.argmin(axis=0), points.argmax(axis=0)])
-    return np.concatenate([points[::step], points[extremes]])
+    return np.concatenate([sample, points[extremes]])
 
 
 def _to_eye(V: np.ndarray, points: np.ndarray) -> np.ndarray:
