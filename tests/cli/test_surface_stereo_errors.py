@@ -1,4 +1,4 @@
-"""The surface and stereo commands as a user meets them: bad input gives one line, exit 2."""
+"""Surface, stereo and register commands as a user meets them: bad input gives one line, exit 2."""
 
 from __future__ import annotations
 
@@ -39,6 +39,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         (("mesh", "fill-holes", "{two}", "--out", "{out}/m.ply"), "not a triangle mesh"),
         (("quality", "{two}", "--json", "{out}/q.json"), "not a triangle mesh"),
         (("nurbs", "fit", "{two}", "--out", "{out}/n"), "control net"),
+        (("register", "{two}", "{two}", "--out", "{out}/r", "--up", "sideways"), "signed axis"),
         (("stereo", "disparity", "{grey}", "{small}", "--out", "{out}/d.pfm"), "one size"),
         (("evaluate", "stereo", "{pfm}", "{grey}", "--gt-scale", "1", "--json", "{out}/e.json"),
          "pfm"),

@@ -50,6 +50,10 @@ def register_command(
     render: Annotated[
         bool, typer.Option("--render/--no-render", help="Add a picture of the merged cloud.")
     ] = True,
+    up: Annotated[
+        str,
+        typer.Option("--up", help="World axis shown upwards in the picture: +z, +y (bunny), -y."),
+    ] = "+z",
 ) -> None:
     """Register scans with no initial guess; poses into the first scan's frame."""
     from meshwright.cloud.multiscan import register_scans
@@ -71,6 +75,9 @@ def register_command(
             obj = PointCloud(points, unit=getattr(obj, "unit", None))
         clouds.append(obj.replace(attributes={}, normals=None))
     names = [p.name for p in scans]
+    from meshwright.report.views import up_basis
+
+    up_basis(up)  # a bad axis name fails here, before any work
     config = {
         "scans": [str(p) for p in scans],
         "voxel": voxel,
@@ -139,7 +146,7 @@ def register_command(
             run.add_warning(reason)
         if render:
             try:
-                run.render("merged scans", merged, "merged.png")
+                run.render("merged scans", merged, "merged.png", up=up)
             except MeshwrightError as exc:  # a missing GL backend must not fail the run
                 run.add_warning(f"no render: {exc}")
     n_ok = sum(pr.used for pr in result.pairs)
