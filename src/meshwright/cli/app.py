@@ -1,24 +1,41 @@
-"""The ``meshwright`` command line. Errors a user can fix print one line and exit with 2."""
+"""The ``meshwright`` command line.
+
+Exit codes: 0 success; 2 bad input or options (one ``error:`` line); 3 the result failed its
+own checks (outputs written, ``failed:`` line last); 130 interrupted. See
+:mod:`meshwright.cli.common` for the conventions every command follows.
+"""
 
 from __future__ import annotations
 
 import json
 import sys
+import warnings
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
+try:  # typer >= 0.20 vendors click as typer._click
+    from typer._click import exceptions as click_exceptions
+except ImportError:  # pragma: no cover - older typer on plain click
+    from click import exceptions as click_exceptions  # type: ignore[no-redef]
+
 from meshwright import __version__
-from meshwright.core.errors import MeshwrightError
-from meshwright.core.progress import info, set_quiet
+from meshwright.cli import common
+from meshwright.cli.common import EXIT_CODES_HELP, command
+from meshwright.core import progress
+from meshwright.core.errors import CheckFailedError, FormatError, MeshwrightError
+from meshwright.core.mesh import Mesh
+from meshwright.core.pointcloud import PointCloud
 
 app = typer.Typer(
     name="meshwright",
-    help="Turn raw 3D measurements into clean, measured, textured surface models.",
+    help="Turn raw 3D measurements into clean, measured, textured surface models.\n\n"
+    + EXIT_CODES_HELP,
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
@@ -36,13 +53,38 @@ def _root(
         typer.Option("--version", callback=_version, is_eager=True, help="Print the version."),
     ] = False,
     quiet: Annotated[
-        bool, typer.Option("--quiet", "-q", help="No progress bars or status messages.")
+        bool, typer.Option("--quiet", "-q", help="No status output (stderr stays empty).")
     ] = False,
+    verbose: Annotated[
+        bool, typer.Option("--verbose", "-v", help="More detail: stages, timings, choices.")
+    ] = False,
+    log: Annotated[
+        Path | None, typer.Option("--log", help="Append every status line to this file.")
+    ] = None,
+    allow_failed: Annotated[
+        bool,
+        typer.Option("--allow-failed", help="Failed result checks are warnings (exit 0)."),
+    ] = False,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Refuse input with non-finite points.")
+    ] = False,
+    memory: Annotated[
+        str | None, typer.Option("--memory", help="Memory budget, e.g. 8G or 50%.")
+    ] = None,
 ) -> None:
-    set_quiet(quiet)
+    """Options here apply to the subcommand; each subcommand accepts them too."""
+    common.set_root_options(
+        quiet=quiet,
+        verbose=verbose,
+        log=log,
+        allow_failed=allow_failed,
+        strict=strict,
+        memory=memory,
+    )
+    progress.set_quiet(quiet)
 
 
-@app.command("info")
+@command(app, "info", out=None)
 def info_command(
     file: Annotated[Path, typer.Argument(help="Any file meshwright reads (PLY, OBJ, PCD, ...).")],
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
@@ -52,24 +94,30 @@ def info_command(
     from meshwright.report.summary import format_summary, summarize
 
     obj = load(file)
+    if common.STATE.unit is not None and getattr(obj, "unit", "x") is None:
+        obj = obj.replace(unit=common.STATE.unit)
     summary = {"file": str(file), **summarize(obj)}
-    warnings = list(getattr(obj, "meta", {}).get("warnings", []))
-    if warnings:
-        summary["warnings"] = warnings
+    warnings_ = list(getattr(obj, "meta", {}).get("warnings", []))
+    if warnings_:
+        summary["warnings"] = warnings_
     typer.echo(json.dumps(summary, indent=2) if as_json else format_summary(summary))
 
 
-@app.command("convert")
+@command(app, "convert", out=None, outputs=("dst",))
 def convert_command(
     src: Annotated[Path, typer.Argument(help="Input file.")],
     dst: Annotated[Path, typer.Argument(help="Output file; its suffix picks the format.")],
     ascii_: Annotated[
         bool, typer.Option("--ascii", help="PLY/PCD: write text instead of binary.")
     ] = False,
+    no_texture: Annotated[
+        bool,
+        typer.Option("--no-texture", help="Drop the texture image (keep geometry and UVs)."),
+    ] = False,
 ) -> None:
-    """Convert between formats (PLY, OBJ, GLB, PCD, XYZ/CSV, LAS/LAZ, seed lists, ...)."""
-    from meshwright.io.convert import convert_file
-    from meshwright.io.registry import format_for
+    """Convert between formats (PLY, OBJ, GLB, PCD, XYZ/CSV, LAS/LAZ, point/edge lists, ...)."""
+    from meshwright.io.convert import prepare_conversion
+    from meshwright.io.registry import format_for, save
 
     options: dict[str, object] = {}
     if ascii_:
@@ -78,12 +126,19 @@ def convert_command(
             options["binary"] = False
         elif suffix == ".pcd":
             options["data"] = "ascii"
-    for note in convert_file(src, dst, **options):
-        info(f"note: {note}")
-    info(f"wrote {dst}")
+    format_for(dst)  # an unknown output type fails before reading
+    obj = common.load_any(src)
+    obj, notes = prepare_conversion(obj, src, dst, texture=not no_texture)
+    for note in notes:
+        progress.note(note)
+    if isinstance(obj, PointCloud | Mesh):
+        common.save_output(obj, dst, what=f"cloud read from {src}", **options)
+    else:
+        save(obj, dst, **options)
+    progress.info(f"wrote {dst}")
 
 
-@app.command("render")
+@command(app, "render", out=None, outputs=("out",))
 def render_command(
     src: Annotated[Path, typer.Argument(help="Mesh or point cloud file.")],
     out: Annotated[Path, typer.Argument(help="Output PNG.")],
@@ -96,8 +151,12 @@ def render_command(
     width: Annotated[int, typer.Option(min=16, max=8192, help="Image width in pixels.")] = 800,
     height: Annotated[int, typer.Option(min=16, max=8192, help="Image height in pixels.")] = 600,
     up: Annotated[
-        str, typer.Option(help="World axis shown upwards: +z (default), +y (e.g. the bunny), -y.")
-    ] = "+z",
+        str,
+        typer.Option(
+            help="World axis shown upwards: auto (from the file type: OBJ/glTF/PLY +y, "
+            "LAS/PCD/XYZ +z), +z, -z, +y, -y, +x, -x."
+        ),
+    ] = "auto",
     color_by: Annotated[
         str,
         typer.Option(
@@ -106,17 +165,23 @@ def render_command(
     ] = "auto",
 ) -> None:
     """Render a shaded picture of a mesh or point cloud, headless (no display needed)."""
-    from meshwright.io import load
     from meshwright.report.render import parse_view, render_to_png
+    from meshwright.report.views import resolve_up
 
-    obj = load(src)
+    parsed_view = parse_view(view)
+    obj = common.load_any(src)
+    if not isinstance(obj, Mesh | PointCloud):
+        raise FormatError(f"holds a {type(obj).__name__}, not a mesh or point cloud", path=src)
+    points = obj.vertices if isinstance(obj, Mesh) else obj.points
+    up_axis = resolve_up(up, points, src)
+    progress.debug(f"up axis {up_axis} ({'from --up' if up != 'auto' else 'chosen from the data'})")
     render_to_png(
-        obj, out, view=parse_view(view), width=width, height=height, up=up, color_by=color_by
+        obj, out, view=parsed_view, width=width, height=height, up=up_axis, color_by=color_by
     )
-    info(f"wrote {out}")
+    progress.info(f"wrote {out}")
 
 
-@app.command("demo")
+@command(app, "demo", out="folder", unit=False)
 def demo_command(
     out: Annotated[Path, typer.Option(help="Output folder (created; files are replaced).")] = Path(
         "demo_out"
@@ -161,16 +226,62 @@ def _register_subcommands() -> None:
 _register_subcommands()
 
 
-def main() -> None:
-    """Entry point: run the app, map MeshwrightError to one line on stderr and exit code 2."""
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """Python warnings reach the user as ``note:`` lines, without a source line."""
+    progress.note(str(message))
+
+
+def _usage_line(exc: click_exceptions.UsageError) -> str:
+    where = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+    text = " ".join(exc.format_message().split())
+    return f"error: {text}{where}"
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: run the app and map outcomes to exit codes.
+
+    MeshwrightError and usage errors print one ``error:`` line and exit 2; a result that
+    failed its checks prints ``failed: ...`` last and exits 3; an operating-system error on an
+    output prints one line and exits 2.
+    """
+    warnings.showwarning = _show_warning
     try:
-        app(prog_name="meshwright")
+        code = app(args=argv, prog_name="meshwright", standalone_mode=False)
+    except CheckFailedError as exc:
+        typer.echo(f"failed: {exc}", err=True)
+        sys.exit(common.EXIT_CHECK_FAILED)
     except MeshwrightError as exc:
         typer.echo(f"error: {exc}", err=True)
-        sys.exit(2)
+        sys.exit(common.EXIT_BAD_INPUT)
+    except click_exceptions.NoArgsIsHelpError as exc:
+        typer.echo(exc.ctx.get_help() if exc.ctx is not None else str(exc))
+        sys.exit(common.EXIT_BAD_INPUT)
+    except click_exceptions.UsageError as exc:
+        typer.echo(_usage_line(exc), err=True)
+        sys.exit(common.EXIT_BAD_INPUT)
+    except (typer.Abort, EOFError):
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+    except click_exceptions.ClickException as exc:
+        typer.echo(f"error: {' '.join(exc.format_message().split())}", err=True)
+        sys.exit(common.EXIT_BAD_INPUT)
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         sys.exit(130)
+    except OSError as exc:  # a file-system failure that no reader or writer mapped
+        where = f"{exc.filename}: " if exc.filename else ""
+        typer.echo(f"error: {where}{exc.strerror or exc}", err=True)
+        sys.exit(common.EXIT_BAD_INPUT)
+    finally:
+        progress.set_log(None)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

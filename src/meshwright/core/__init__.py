@@ -4,11 +4,14 @@ from meshwright.core.atomic import atomic_path, atomic_write, write_bytes_atomic
 from meshwright.core.camera import Camera, distort_normalized, undistort_normalized
 from meshwright.core.collinearity import CollinearityCamera
 from meshwright.core.errors import (
+    CheckFailedError,
     ConfigError,
     DegenerateGeometryError,
     DependencyError,
     FormatError,
     MeshwrightError,
+    OutputError,
+    ResourceError,
     TooFewPointsError,
     UnsupportedFormatError,
     ValidationError,
@@ -20,6 +23,7 @@ from meshwright.core.transform import RigidTransform, SimilarityTransform
 
 __all__ = [
     "Camera",
+    "CheckFailedError",
     "CollinearityCamera",
     "ConfigError",
     "DegenerateGeometryError",
@@ -27,8 +31,10 @@ __all__ = [
     "FormatError",
     "Mesh",
     "MeshwrightError",
+    "OutputError",
     "PointCloud",
     "RGBDFrame",
+    "ResourceError",
     "RigidTransform",
     "SimilarityTransform",
     "TooFewPointsError",

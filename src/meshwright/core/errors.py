@@ -42,3 +42,26 @@ class ConfigError(MeshwrightError):
 
 class DependencyError(MeshwrightError):
     """An optional system library or backend is missing (e.g. no EGL for rendering)."""
+
+
+class OutputError(MeshwrightError):
+    """An output cannot be written: read-only file system, no permission, no space, a folder
+    where a file should go or a file where a folder should go. The message names the path."""
+
+
+class ResourceError(ValidationError):
+    """The options ask for more memory or work than the budget allows (see
+    :mod:`meshwright.core.resources`); the message names the option and a sane range."""
+
+
+class CheckFailedError(MeshwrightError):
+    """A computation ran and wrote its outputs, but the result failed its own checks
+    (registration that places nothing, a fit that diverged, a mesh that did not converge).
+
+    The CLI prints ``failed: <reasons>`` as its last line and exits 3 (``--allow-failed``
+    turns it into a warning and exit 0).
+    """
+
+    def __init__(self, reasons: str | list[str] | tuple[str, ...]) -> None:
+        self.reasons = [reasons] if isinstance(reasons, str) else [str(r) for r in reasons]
+        super().__init__("; ".join(self.reasons) or "the result failed its checks")

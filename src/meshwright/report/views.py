@@ -127,6 +127,34 @@ def parse_view(text: str | View) -> View:
     return View(values.get("az", 0.0), values.get("el", 0.0))
 
 
+Z_UP_SUFFIXES = (".las", ".laz", ".pcd", ".xyz", ".pts", ".csv", ".txt", ".cpts", ".e57")
+Y_UP_SUFFIXES = (".obj", ".glb", ".gltf")
+
+
+def resolve_up(up: str, points: np.ndarray | None = None, source: object | None = None) -> str:
+    """The up axis to draw with: ``up`` itself, or for ``"auto"`` a choice from the data.
+
+    ``auto``: files whose convention is y-up (OBJ, glTF) give ``+y``; survey and scanner
+    formats (LAS/LAZ, PCD, XYZ/PTS/CSV) give ``+z``; anything else (PLY, in-memory data) gives
+    ``+z`` when the z extent is below half of the smaller horizontal extent (a terrain, a
+    relief, a plate), else ``+y`` (objects such as the Stanford bunny).
+    """
+    if str(up).strip().lower() != "auto":
+        up_basis(up)  # validates
+        return str(up)
+    suffix = "" if source is None else str(source).lower()
+    if suffix.endswith(Y_UP_SUFFIXES):
+        return "+y"
+    if suffix.endswith(Z_UP_SUFFIXES):
+        return "+z"
+    if points is None or len(points) < 3:
+        return "+z"
+    pts = np.asarray(points, dtype=np.float64)
+    lo, hi = np.percentile(pts, [1, 99], axis=0)
+    size = hi - lo
+    return "+z" if size[2] < 0.5 * min(size[0], size[1]) else "+y"
+
+
 def up_basis(up: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The right-handed (right, forward, up) world basis for an ``up`` axis name.
 
