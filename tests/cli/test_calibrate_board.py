@@ -50,7 +50,7 @@ def test_chessboard_writes_cameras_and_metrics(
     expected = calibrate_camera(_images(data_dir, "left"), flags="fix-aspect-ratio")
     # OpenCV 5 sums in parallel: repeated runs may differ in the last bits
     np.testing.assert_allclose(cams[0].K, expected.camera.K, rtol=1e-6)
-    metrics = read_metrics(out.parent / "metrics.json")
+    metrics = read_metrics(out.with_name(out.stem + ".metrics.json"))
     assert metrics["calibration"]["rms"]["value"] == pytest.approx(expected.rms, rel=1e-6)
     assert metrics["calibration"]["flags"] == ["fix-aspect-ratio"]
     assert "RMS" in res.output and "worst views" in res.output
@@ -68,7 +68,7 @@ def test_chessboard_initial_camera_and_max_rms(
     res = CliRunner().invoke(root, args)
     assert res.exit_code == 0, res.output
     assert read_cameras(out)[0].fx == start.fx
-    rejected = read_metrics(tmp_path / "metrics.json")["calibration"]["rejected"]
+    rejected = read_metrics(out.with_name(out.stem + ".metrics.json"))["calibration"]["rejected"]
     assert rejected and all("max-rms 0.2 px" in r["reason"] for r in rejected)
     assert "rejected" in res.output
 
@@ -82,7 +82,7 @@ def test_circle_grid_board_option(root: typer.Typer, data_dir: Path, tmp_path: P
     assert res.exit_code == 0, res.output
     cam = read_cameras(out)[0]
     assert (cam.width, cam.height) == (1920, 1080) and abs(cam.fx - 1144.44) < 1.5
-    board = read_metrics(tmp_path / "metrics.json")["calibration"]["board"]
+    board = read_metrics(out.with_name(out.stem + ".metrics.json"))["calibration"]["board"]
     assert board["kind"] == "circles" and board["pattern"] == "7x7"
 
 
@@ -97,7 +97,7 @@ def test_stereo_writes_the_rig(root: typer.Typer, data_dir: Path, tmp_path: Path
     assert (left.name, right.name) == ("left", "right")
     np.testing.assert_array_equal(left.R, np.eye(3))
     baseline = float(np.linalg.norm(right.t))
-    stereo = read_metrics(tmp_path / "metrics.json")["calibration"]["stereo"]
+    stereo = read_metrics(out.with_name(out.stem + ".metrics.json"))["calibration"]["stereo"]
     assert stereo["baseline"]["value"] == pytest.approx(baseline)
     assert stereo["baseline_squares"] == pytest.approx(baseline / 0.025)
     assert stereo["rms"]["value"] <= 0.5
@@ -147,7 +147,7 @@ def test_chessboard_errors_are_meshwright_errors(
     args = ["calibrate", "chessboard", *images, "--out", str(tmp_path / "c.json"), *extra]
     res = CliRunner().invoke(root, args)
     assert isinstance(res.exception, error) and text in str(res.exception)
-    assert not (tmp_path / "c.json").exists() and not (tmp_path / "metrics.json").exists()
+    assert not (tmp_path / "c.json").exists() and not (tmp_path / "c.metrics.json").exists()
 
 
 def test_unreadable_image_is_a_format_error(root: typer.Typer, tmp_path: Path) -> None:

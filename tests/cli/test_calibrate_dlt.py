@@ -63,7 +63,7 @@ def test_dlt_command_writes_cameras_and_metrics(tmp_path: Path) -> None:
         assert abs(got.fx / true.fx - 1) < 0.01
         assert np.linalg.norm(got.center - true.center) < 0.005
         assert got.dist[0] == pytest.approx(DISTORTION[0], abs=0.03)
-    m = read_metrics(tmp_path / "out" / "metrics.json")["dlt"]
+    m = read_metrics(tmp_path / "out" / "cams.metrics.json")["dlt"]
     assert m["n_cameras"] == 5 and m["n_points"] == 30 and m["converged"] is True
     assert m["rms"]["unit"] == "px" and 0.2 < m["rms"]["value"] < 0.6
     assert m["cameras"]["cam0"]["sigma0"]["value"] == pytest.approx(0.3, rel=0.25)
@@ -92,7 +92,7 @@ def test_linear_only_with_sizes_from_images(tmp_path: Path) -> None:
         np.testing.assert_allclose(got.K, true.K, atol=1e-6)
         np.testing.assert_allclose(got.center, true.center, atol=1e-9)
         assert (got.width, got.height) == (640, 480)
-    m = read_metrics(tmp_path / "out" / "metrics.json")["dlt"]
+    m = read_metrics(tmp_path / "out" / "cams.metrics.json")["dlt"]
     assert m["iterations"] == 0 and "sigma0" not in m["cameras"]["cam0"]
 
 

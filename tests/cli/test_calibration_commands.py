@@ -61,7 +61,7 @@ def test_calibrate_chessboard_on_the_opencv_images(tmp_path: Path, data_dir: Pat
     assert res.returncode == 0, res.stderr
     (cam,) = read_cameras(tmp_path / "cams.json")
     assert abs(cam.fx - 535.92) / 535.92 < 0.01
-    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    metrics = json.loads((tmp_path / "cams.metrics.json").read_text())
     assert "RMS" in res.stdout and metrics
 
 

@@ -52,7 +52,7 @@ def test_crop_box_and_sphere(app: typer.Typer, scene_file, tmp_path: Path) -> No
     p = cloud.points
     expected = np.all((p >= [-0.2, -0.2, -1]) & (p <= [0.2, 0.2, 1]), axis=1)
     assert len(kept) == int(expected.sum()) and "kept" in text
-    metrics = json.loads((out.parent / "metrics.json").read_text())
+    metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())
     assert metrics["crop"]["kept"] == len(kept)
     out2 = tmp_path / "sphere.ply"
     _run(
@@ -72,7 +72,7 @@ def test_downsample_modes(app: typer.Typer, scene_file, tmp_path: Path) -> None:
         _run(app, ["downsample", str(path), option, value, "--out", str(out)])
         n = len(load(out))
         assert n == int(value) if option != "--grid" else 0 < n < len(cloud)
-        metrics = json.loads((tmp_path / "metrics.json").read_text())
+        metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())
         assert metrics["downsample"]["method"] == option[2:]
 
 
@@ -102,7 +102,7 @@ def test_bad_options(app: typer.Typer, scene_file, tmp_path: Path) -> None:
         _run(app, ["crop", str(path), "--sphere", "a,b,c,d", "--out", out])
     with pytest.raises(MeshwrightError, match="exactly one"):
         _run(app, ["downsample", str(path), "--voxel", "1", "--random", "3", "--out", out])
-    with pytest.raises(MeshwrightError, match="`voxel`"):
+    with pytest.raises(MeshwrightError, match="`--voxel` must be a finite length > 0"):
         _run(app, ["downsample", str(path), "--voxel", "0", "--out", out])
     with pytest.raises(MeshwrightError, match="needs `--radius`"):
         _run(app, ["denoise", str(path), "--method", "radius", "--out", out])

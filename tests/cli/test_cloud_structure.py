@@ -48,7 +48,10 @@ def test_normals_consistent_and_towards(root: typer.Typer, tmp_path: Path) -> No
     assert isinstance(got, PointCloud) and got.normals is not None
     assert np.all(np.einsum("ij,ij->i", got.normals, got.points) > 0.95)
     assert got.attributes["curvature"].shape == (2000,)
-    assert read_metrics(out.parent / "metrics.json")["orientation"] == "consistent"
+    assert (
+        read_metrics(out.with_name(out.stem + ".metrics.json"))["normals"]["orientation"]
+        == "consistent"
+    )
     _run(root, ["cloud", "normals", str(src), "--towards", "0,0,0", "--out", str(out)])
     assert np.all(np.einsum("ij,ij->i", load(out).normals, got.points) < -0.95)
 
@@ -69,7 +72,7 @@ def test_segment_explode_and_plane(root: typer.Typer, tmp_path: Path) -> None:
     seg = load(out).attributes["segment"]
     assert seg[:1500].tolist() == [0] * 1500 and seg[1500:1800].tolist() == [1] * 300
     assert seg[-1] == -1
-    metrics = read_metrics(tmp_path / "metrics.json")
+    metrics = read_metrics(out.with_name(out.stem + ".metrics.json"))["segment"]
     assert metrics["segments"] == 2 and metrics["sizes"] == [1500, 300]
     _run(
         root,
@@ -78,7 +81,7 @@ def test_segment_explode_and_plane(root: typer.Typer, tmp_path: Path) -> None:
     )  # fmt: skip
     seg = load(out).attributes["segment"]
     assert np.count_nonzero(seg[:1500] == 0) >= 1495
-    assert len(read_metrics(tmp_path / "metrics.json")["planes"]) == 1
+    assert len(read_metrics(out.with_name(out.stem + ".metrics.json"))["segment"]["planes"]) == 1
 
 
 def test_merge_with_distance(root: typer.Typer, tmp_path: Path) -> None:

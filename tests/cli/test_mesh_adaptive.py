@@ -44,7 +44,7 @@ def _run(app: typer.Typer, args: list[str]) -> str:
 
 
 def _metrics(out: Path) -> dict:
-    return json.loads((out.parent / "metrics.json").read_text())
+    return json.loads((out.with_name(out.stem + ".metrics.json")).read_text())
 
 
 def test_resample(app: typer.Typer, relief_file, tmp_path: Path) -> None:

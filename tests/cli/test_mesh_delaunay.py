@@ -66,7 +66,7 @@ def test_delaunay_with_filters_writes_mesh_and_metrics(app: typer.Typer, tmp_pat
     mesh = load(out)
     assert isinstance(mesh, Mesh)
     assert f"{mesh.n_faces} faces" in text
-    metrics = json.loads((out.parent / "metrics.json").read_text())["delaunay"]
+    metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())["delaunay"]
     assert metrics["n_faces"] == mesh.n_faces
     assert metrics["n_points"] == 2000
     assert metrics["removed_max_edge"] > 0  # the wall between the terraces
@@ -84,7 +84,7 @@ def test_delaunay_with_edg_breaklines(app: typer.Typer, tmp_path: Path) -> None:
     write_edges(PointCloud(ridge, attributes={"track_id": np.zeros(11, np.int64)}), edg)
     out = tmp_path / "bl.ply"
     _run(app, ["delaunay", str(src), "--out", str(out), "--plane", "xy", "--breaklines", str(edg)])
-    metrics = json.loads((tmp_path / "metrics.json").read_text())["delaunay"]
+    metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())["delaunay"]
     assert metrics["n_breaklines"] == 1 and metrics["n_segments"] == 10
     assert load(out).n_vertices == 2011
 
@@ -94,7 +94,7 @@ def test_grid_from_bunny_range_grid(app: typer.Typer, tmp_path: Path, data_dir: 
     out = tmp_path / "bun045_grid.ply"
     _run(app, ["grid", str(src), "--out", str(out), "--max-edge", "0.002"])
     mesh = load(out)
-    metrics = json.loads((tmp_path / "metrics.json").read_text())["grid_mesh"]
+    metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())["grid_mesh"]
     assert metrics["grid_shape"] == [400, 512]
     assert metrics["n_valid_cells"] == 40097
     assert metrics["n_faces"] == mesh.n_faces > 70_000

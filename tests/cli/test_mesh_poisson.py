@@ -59,7 +59,7 @@ def test_poisson_command_trims_and_writes_metrics(
     assert isinstance(mesh, Mesh) and mesh.n_faces > 0
     assert mesh.vertices[:, 2].min() > 0.01  # the invented rest of the sphere is gone
     assert "density" in mesh.vertex_attributes
-    metrics = json.loads((out.parent / "metrics.json").read_text())["poisson"]
+    metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())["poisson"]
     assert metrics["n_faces"] == mesh.n_faces
     assert metrics["normals"] == "estimated+viewpoint"
     assert metrics["viewpoint"] == [0.0, 0.0, 1.0]
@@ -72,7 +72,7 @@ def test_poisson_without_trimming_keeps_the_closed_surface(
 ) -> None:
     out = tmp_path / "raw.ply"
     _run(app, ["poisson", str(cap_file), "--out", str(out), "--depth", "5", "--trim", "none"])
-    metrics = json.loads((tmp_path / "metrics.json").read_text())["poisson"]
+    metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())["poisson"]
     assert metrics["n_faces"] == metrics["n_faces_raw"]
     assert metrics["density_threshold"] is None
 
@@ -90,7 +90,7 @@ def test_poisson_from_a_mesh_uses_its_vertices_and_face_normals(
     mesh = load(out)
     r = np.linalg.norm(mesh.vertices, axis=1)
     assert np.abs(r - 0.05).max() < 0.003
-    metrics = json.loads((tmp_path / "metrics.json").read_text())["poisson"]
+    metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())["poisson"]
     assert metrics["normals"] == "given"
 
 
@@ -102,13 +102,13 @@ def test_bpa_command(app: typer.Typer, tmp_path: Path) -> None:
     text = _run(app, ["bpa", str(src), "--out", str(out)])
     mesh = load(out)
     assert mesh.n_vertices == 2000 and "boundary edges" in text
-    metrics = json.loads((tmp_path / "metrics.json").read_text())["bpa"]
+    metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())["bpa"]
     assert metrics["n_faces"] == mesh.n_faces
     assert metrics["n_boundary_edges"] <= 0.01 * mesh.n_faces
     assert [r["unit"] for r in metrics["radii"]] == ["m"] * 3
     out2 = tmp_path / "bpa_small.ply"
     _run(app, ["bpa", str(src), "--out", str(out2), "--radii", "0.003,0.006"])
-    metrics = json.loads((tmp_path / "metrics.json").read_text())["bpa"]
+    metrics = json.loads((tmp_path / "bpa_small.metrics.json").read_text())["bpa"]
     assert [r["value"] for r in metrics["radii"]] == [0.003, 0.006]
 
 

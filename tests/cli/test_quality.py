@@ -100,7 +100,7 @@ def test_remesh_command_saves_mesh_and_metrics(app: typer.Typer, tmp_path: Path)
     out = tmp_path / "out" / "remeshed.ply"
     text = _run(app, ["mesh", "remesh", str(src), "--out", str(out), "--iterations", "6"])
     remeshed = load(out)
-    metrics = json.loads((out.parent / "metrics.json").read_text())["remesh"]
+    metrics = json.loads((out.with_name(out.stem + ".metrics.json")).read_text())["remesh"]
     assert metrics["n_faces_after"] == remeshed.n_faces
     assert metrics["reliability_after"] > 0.9 > metrics["reliability_before"]
     assert metrics["iterations"] == 6 and metrics["unit"] == "m"

@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 
+from meshwright.cli import common
 from meshwright.core.errors import ValidationError
 
 _PATTERN_HELP = (
@@ -42,8 +43,11 @@ def _factor(value: float) -> float | None:
     return None if value == 0 else value
 
 
-def _metrics_path(out: Path) -> Path:
-    return out.parent / "metrics.json"
+def _write_metrics(out: Path, metrics: dict[str, object], name: str) -> Path:
+    from meshwright.report.metrics import write_metrics
+
+    record = common.command_record(name, calibration=metrics)
+    return write_metrics(record, common.metrics_path_for(out))
 
 
 def split_left_right(args: list[str]) -> tuple[list[str], list[str]]:
@@ -74,13 +78,16 @@ def split_left_right(args: list[str]) -> tuple[list[str], list[str]]:
 def register(app: typer.Typer) -> None:
     """Add the ``chessboard`` and ``stereo`` commands to ``app`` (the ``calibrate`` sub-app)."""
 
-    @app.command("chessboard")
+    @common.command(app, "chessboard", unit=False)
     def chessboard_command(
         images: Annotated[
             list[Path], typer.Argument(help="Board images (PNG, JPEG, ...), all of one size.")
         ],
         out: Annotated[
-            Path, typer.Option(help="Cameras file to write (JSON); metrics.json goes beside it.")
+            Path,
+            typer.Option(
+                help="Cameras file to write (JSON); OUT-stem.metrics.json goes beside it."
+            ),
         ],
         pattern: Annotated[str, typer.Option(help=_PATTERN_HELP)] = "9x6",
         square: Annotated[float, typer.Option(help=_SQUARE_HELP)] = 0.025,
@@ -101,7 +108,6 @@ def register(app: typer.Typer) -> None:
         """Calibrate one camera from images of a chessboard or circle grid (Zhang's method)."""
         from meshwright.calib.mono import calibrate_camera
         from meshwright.io.cameras import read_cameras, write_cameras
-        from meshwright.report.metrics import write_metrics
 
         start = None
         if initial is not None:
@@ -123,12 +129,14 @@ def register(app: typer.Typer) -> None:
             initial=start,
         )
         write_cameras(result.camera, out, unit="m")
-        metrics = write_metrics({"calibration": result.metrics()}, _metrics_path(out))
+        metrics = _write_metrics(out, result.metrics(), "calibrate chessboard")
         typer.echo(result.summary())
         typer.echo(f"wrote {out} and {metrics}")
 
-    @app.command(
+    @common.command(
+        app,
         "stereo",
+        unit=False,
         context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
     )
     def stereo_command(
@@ -137,7 +145,7 @@ def register(app: typer.Typer) -> None:
             Path,
             typer.Option(
                 help="Cameras file to write (JSON: 'left' at the origin, 'right' posed by R, T "
-                "in metres); metrics.json goes beside it."
+                "in metres); OUT-stem.metrics.json goes beside it."
             ),
         ],
         pattern: Annotated[str, typer.Option(help=_PATTERN_HELP)] = "9x6",
@@ -164,7 +172,6 @@ def register(app: typer.Typer) -> None:
         """
         from meshwright.calib.stereo import calibrate_stereo
         from meshwright.io.cameras import write_cameras
-        from meshwright.report.metrics import write_metrics
 
         left, right = split_left_right(list(ctx.args))
         if not left or not right:
@@ -186,6 +193,6 @@ def register(app: typer.Typer) -> None:
             subpix_window=subpix_window,
         )
         write_cameras(list(result.cameras), out, unit="m")
-        metrics = write_metrics({"calibration": result.metrics()}, _metrics_path(out))
+        metrics = _write_metrics(out, result.metrics(), "calibrate stereo")
         typer.echo(result.summary())
         typer.echo(f"wrote {out} and {metrics}")

@@ -2,7 +2,7 @@
 
 The command parses options, reads the control points and observations CSVs, calls
 :func:`meshwright.geometry.dlt_calibration.calibrate_dlt`, prints the summary (RMS per camera,
-worst points) and writes the cameras file plus ``metrics.json`` beside it.
+worst points) and writes the cameras file plus ``OUT-stem.metrics.json`` beside it.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from typing import Annotated, Any, Literal, cast
 
 import typer
 
+from meshwright.cli import common
 from meshwright.core.errors import FormatError, ValidationError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".ppm", ".pgm")
@@ -92,7 +93,7 @@ def _parameter_unit(name: str, unit: str) -> str:
 def _metrics(result: Any, unit: str | None) -> dict[str, Any]:
     from meshwright.report.metrics import quantity
 
-    u = unit or "world unit"
+    u = unit or ""
     cams = {}
     for c in result.cameras:
         cam = c.camera
@@ -136,7 +137,7 @@ def _metrics(result: Any, unit: str | None) -> dict[str, Any]:
 def register(app: typer.Typer) -> None:
     """Add the ``dlt`` command to ``app`` (the ``calibrate`` sub-app)."""
 
-    @app.command("dlt")
+    @common.command(app, "dlt")
     def dlt_command(
         control: Annotated[
             Path,
@@ -148,7 +149,8 @@ def register(app: typer.Typer) -> None:
             Path, typer.Option(help="Observations CSV (camera,point,u,v[,sigma]), pixels.")
         ],
         out: Annotated[
-            Path, typer.Option(help="Cameras file to write (.json); metrics.json goes beside.")
+            Path,
+            typer.Option(help="Cameras file to write (.json); OUT-stem.metrics.json beside it."),
         ],
         image_size: Annotated[
             str | None,
@@ -164,8 +166,8 @@ def register(app: typer.Typer) -> None:
         iterate: Annotated[
             bool,
             typer.Option(
-                help="Seed 002's iteration: recompute the control points from all images until "
-                "they move less than --tol."
+                help="Iterate: recompute the control points by forward intersection from all "
+                "images and re-run the DLT until they move less than --tol."
             ),
         ] = True,
         refine: Annotated[
@@ -194,13 +196,13 @@ def register(app: typer.Typer) -> None:
         ] = False,
         solver: Annotated[
             str,
-            typer.Option(help="Linear solver: svd, or the seed's normal-equations."),
+            typer.Option(help="Linear solver: svd, or normal-equations (as in the DLT papers)."),
         ] = "svd",
         datum: Annotated[
             str,
             typer.Option(
                 help="Datum of the iteration: projective (points held to the control frame) "
-                "or free (the seed as printed; drifts)."
+                "or free (the published iteration as printed; drifts)."
             ),
         ] = "projective",
     ) -> None:
@@ -237,10 +239,12 @@ def register(app: typer.Typer) -> None:
             shared_intrinsics=shared_intrinsics,
             solver=cast(Solver, solvers[solver]),
         )
-        unit = ctrl.unit
+        unit = ctrl.unit or common.STATE.unit
         write_cameras(result.camera_list(), out, unit=unit)
-        metrics_path = out.parent / "metrics.json"
-        write_metrics(_metrics(result, unit), metrics_path)
+        metrics_path = write_metrics(
+            {**common.command_record("calibrate dlt"), **_metrics(result, unit)},
+            common.metrics_path_for(out),
+        )
         typer.echo(
             f"DLT calibration of {len(result.cameras)} images from {len(result.points)} "
             f"control points ({'refined' if refine else 'linear'}):"

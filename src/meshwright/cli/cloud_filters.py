@@ -13,44 +13,24 @@ from typing import Annotated, Any
 
 import typer
 
-from meshwright.core.errors import FormatError, ValidationError
+from meshwright.cli import common
+from meshwright.core.errors import ValidationError
 from meshwright.core.pointcloud import PointCloud
 
 
 def _floats(text: str, count: int, option: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise ValidationError(
-            f"`{option}` must be {count} comma-separated numbers, got {text!r}"
-        ) from None
-    if len(values) != count:
-        raise ValidationError(
-            f"`{option}` needs {count} comma-separated numbers, got {len(values)}"
-        )
-    return values
-
-
-def _load_cloud(path: Path) -> PointCloud:
-    from meshwright.io import load
-
-    obj = load(path)
-    if not isinstance(obj, PointCloud):
-        raise FormatError(f"holds a {type(obj).__name__}, not a point cloud", path=path)
-    return obj
+    return common.parse_floats(text, option, count)
 
 
 def _finish(cloud: PointCloud, out: Path, section: str, metrics: dict[str, Any]) -> None:
-    from meshwright.io import save
-    from meshwright.report.metrics import write_metrics
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save(cloud, out)
-    path = write_metrics({section: metrics}, out.parent / "metrics.json")
+    common.save_output(cloud, out, what=f"{section} result")
+    path = common.write_output_metrics(out, section, metrics, command_name=f"cloud {section}")
     typer.echo(f"wrote {out} ({len(cloud)} points) and {path}")
 
 
-_OUT_HELP = "Output point cloud file (suffix picks the format); metrics.json is written beside it."
+_OUT_HELP = (
+    "Output point cloud file (suffix picks the format); OUT-stem.metrics.json is written beside it."
+)
 
 
 def crop_command(
@@ -71,23 +51,33 @@ def crop_command(
         bool, typer.Option("--invert", help="Keep the points outside instead.")
     ] = False,
 ) -> None:
-    """Keep the points inside a box (seed 001 isolation) or a sphere."""
+    """Keep the points inside a box (isolation of an object from its surroundings) or a
+    sphere."""
     from meshwright.cloud.selection import crop_box, crop_sphere
 
     if (box is None) == (sphere is None):
         raise ValidationError("give exactly one of `--box` and `--sphere`")
-    cloud = _load_cloud(src)
-    if box is not None:
-        b = _floats(box, 6, "--box")
+    b = _floats(box, 6, "--box") if box is not None else None
+    sph = _floats(sphere, 4, "--sphere") if sphere is not None else None
+    cloud = common.load_cloud(src)
+    if b is not None:
         _, mask = crop_box(cloud, b[:3], b[3:])
         region: dict[str, Any] = {"box_min": b[:3], "box_max": b[3:]}
     else:
-        s = _floats(sphere or "", 4, "--sphere")
-        _, mask = crop_sphere(cloud, s[:3], s[3])
-        region = {"sphere_center": s[:3], "sphere_radius": s[3]}
+        assert sph is not None
+        _, mask = crop_sphere(cloud, sph[:3], sph[3])
+        region = {"sphere_center": sph[:3], "sphere_radius": sph[3]}
     if invert:
         mask = ~mask
     result = cloud.select(mask)
+    if len(result) == 0:
+        lo, hi = cloud.points.min(axis=0), cloud.points.max(axis=0)
+        span = ", ".join(f"{a:.4g}..{c:.4g}" for a, c in zip(lo, hi, strict=True))
+        raise ValidationError(
+            f"the {'box' if b is not None else 'sphere'}{' (inverted)' if invert else ''} keeps "
+            f"none of the {len(cloud):,} points; the cloud spans x, y, z = {span}"
+            f"{' ' + common.unit_of(cloud) if common.unit_of(cloud) else ''}; nothing written"
+        )
     typer.echo(f"crop: kept {len(result)} of {len(cloud)} points")
     _finish(
         result,
@@ -108,18 +98,20 @@ def downsample_command(
     out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
     voxel: Annotated[
         float | None,
-        typer.Option("--voxel", help="Voxel centroid down-sampling, voxel edge in cloud unit."),
+        typer.Option(
+            "--voxel", help="Voxel centroid down-sampling, voxel edge in the cloud's unit."
+        ),
     ] = None,
     grid: Annotated[
         float | None,
         typer.Option(
             "--grid",
-            help="Seed 001 grid mode: XY cell size in cloud unit; keeps per cell the point "
+            help="Grid mode: XY cell size in the cloud's unit; keeps per cell the point "
             "whose z is nearest the cell's mean z.",
         ),
     ] = None,
     random: Annotated[
-        int | None, typer.Option("--random", min=0, help="Keep N random points.")
+        int | None, typer.Option("--random", min=1, help="Keep N random points.")
     ] = None,
     even: Annotated[
         int | None,
@@ -127,7 +119,7 @@ def downsample_command(
     ] = None,
     seed: Annotated[int, typer.Option(help="Random seed for --random.")] = 0,
 ) -> None:
-    """Reduce the density: voxel centroids, seed 001 grid, random subset or even spacing."""
+    """Reduce the density: voxel centroids, XY grid, random subset or even spacing."""
     from meshwright.cloud import downsample as ds
 
     chosen = [
@@ -137,7 +129,13 @@ def downsample_command(
     ]
     if len(chosen) != 1:
         raise ValidationError("give exactly one of `--voxel`, `--grid`, `--random`, `--even`")
-    cloud = _load_cloud(src)
+    for name, size in (("--voxel", voxel), ("--grid", grid)):
+        if size is not None and not (size > 0 and size < float("inf")):
+            raise ValidationError(f"`{name}` must be a finite length > 0, got {size!r}")
+    cloud = common.load_cloud(src)
+    unit = common.unit_of(cloud)
+    common.check_length(voxel, "--voxel", cloud.points, unit, error_above_extent=True)
+    common.check_length(grid, "--grid", cloud.points, unit, error_above_extent=True)
     if voxel is not None:
         result, _ = ds.voxel_downsample(cloud, voxel)
         param: dict[str, Any] = {"voxel": voxel}
@@ -150,6 +148,8 @@ def downsample_command(
     else:
         result, _ = ds.farthest_point_downsample(cloud, int(even or 1))
         param = {"even": even}
+    if random is not None and random > len(cloud):
+        common.progress.note(f"--random {random} is more than the {len(cloud):,} points: kept all")
     typer.echo(f"downsample ({chosen[0]}): {len(cloud)} -> {len(result)} points")
     _finish(
         result,
@@ -163,6 +163,10 @@ def downsample_command(
             **param,
         },
     )
+    if len(result) < 3 and len(cloud) >= 3:
+        common.check_failed(
+            f"down-sampling left {len(result)} of {len(cloud):,} points; use a smaller size"
+        )
 
 
 def denoise_command(
@@ -173,7 +177,7 @@ def denoise_command(
         typer.Option(
             "--method",
             help="statistical (k-NN mean distance), radius (min neighbours in a ball) or "
-            "isolated (seed 000: k-th neighbour farther than --max-distance).",
+            "isolated (k-th neighbour farther than --max-distance).",
         ),
     ] = "statistical",
     k: Annotated[
@@ -186,14 +190,16 @@ def denoise_command(
         float, typer.Option("--std-ratio", help="statistical: threshold in std deviations.")
     ] = 2.0,
     radius: Annotated[
-        float | None, typer.Option("--radius", help="radius: ball radius, cloud unit.")
+        float | None, typer.Option("--radius", help="radius: ball radius, the cloud's unit.")
     ] = None,
     min_neighbors: Annotated[
         int, typer.Option("--min-neighbors", min=1, help="radius: others needed in the ball.")
     ] = 4,
     max_distance: Annotated[
         float | None,
-        typer.Option("--max-distance", help="isolated: neighbour distance threshold, cloud unit."),
+        typer.Option(
+            "--max-distance", help="isolated: neighbour distance threshold, the cloud's unit."
+        ),
     ] = None,
     removed: Annotated[
         Path | None, typer.Option("--removed", help="Also save the removed points here.")
@@ -202,7 +208,15 @@ def denoise_command(
     """Remove outliers and scattered points; the removed points can be saved too."""
     from meshwright.cloud import outliers
 
-    cloud = _load_cloud(src)
+    common.require_choice(method, "--method", ("statistical", "radius", "isolated"))
+    if method == "radius" and radius is None:
+        raise ValidationError("`--method radius` needs `--radius` (the cloud's unit)")
+    if method == "isolated" and max_distance is None:
+        raise ValidationError("`--method isolated` needs `--max-distance` (the cloud's unit)")
+    cloud = common.load_cloud(src)
+    unit = common.unit_of(cloud)
+    common.check_length(radius, "--radius", cloud.points, unit)
+    common.check_length(max_distance, "--max-distance", cloud.points, unit)
     if method == "statistical":
         k_stat = 20 if k is None else k
         _, mask = outliers.remove_statistical(cloud, k=k_stat, std_ratio=std_ratio)
@@ -221,12 +235,15 @@ def denoise_command(
     else:
         raise ValidationError(f"`--method` must be statistical, radius or isolated, got {method!r}")
     result = cloud.select(mask)
-    if removed is not None:
-        from meshwright.io import save
-
-        removed.parent.mkdir(parents=True, exist_ok=True)
-        save(cloud.select(~mask), removed)
+    if removed is not None and len(result) < len(cloud):
+        common.save_output(cloud.select(~mask), removed, what="set of removed points")
     typer.echo(f"denoise ({method}): removed {len(cloud) - len(result)} of {len(cloud)} points")
+    if len(result) == 0:
+        raise ValidationError(
+            f"denoise ({method}) removed all {len(cloud):,} points; nothing written: check its "
+            "parameters"
+        )
+    common.check_removed_share(len(cloud) - len(result), len(cloud), f"denoise ({method})")
     _finish(
         result,
         out,
@@ -244,6 +261,6 @@ def denoise_command(
 
 def register(app: typer.Typer) -> None:
     """Add ``crop``, ``downsample`` and ``denoise`` to ``app`` (the ``cloud`` sub-app)."""
-    app.command("crop")(crop_command)
-    app.command("downsample")(downsample_command)
-    app.command("denoise")(denoise_command)
+    common.command(app, "crop")(crop_command)
+    common.command(app, "downsample")(downsample_command)
+    common.command(app, "denoise", outputs=("removed",))(denoise_command)

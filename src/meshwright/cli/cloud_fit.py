@@ -12,6 +12,8 @@ from typing import Annotated, Any
 
 import typer
 
+from meshwright.cli import common
+
 
 def fit_command(
     src: Annotated[Path, typer.Argument(help="Point cloud file (PLY, XYZ, PCD, LAS, ...).")],
@@ -20,7 +22,7 @@ def fit_command(
         typer.Option(
             "--out",
             help="Output JSON with the fitted parameters, RMS and standard deviations (unit "
-            "of the input; directions unitless); metrics.json is written beside it.",
+            "of the input; directions unitless); OUT-stem.metrics.json is written beside it.",
         ),
     ],
     shape: Annotated[
@@ -50,17 +52,14 @@ def fit_command(
     from meshwright.cloud.fitting import FITTERS, fit_shape
     from meshwright.cloud.fitting_ransac import RANSAC_FITTERS
     from meshwright.core.atomic import write_text_atomic
-    from meshwright.core.errors import FormatError, ValidationError
-    from meshwright.core.pointcloud import PointCloud
-    from meshwright.io import load
-    from meshwright.report.metrics import dumps_metrics, quantity, write_metrics
+    from meshwright.core.errors import ValidationError
+    from meshwright.report.metrics import dumps_metrics, quantity
 
     if shape not in FITTERS:
         raise ValidationError(f"`--shape` must be one of {sorted(FITTERS)}, got {shape!r}")
-    cloud = load(src)
-    if not isinstance(cloud, PointCloud):
-        raise FormatError("is not a point cloud", path=src)
-    unit = cloud.unit or "unit"
+    cloud = common.load_cloud(src)
+    unit = common.unit_of(cloud)
+    common.check_length(ransac, "--ransac", cloud.points, unit)
     payload: dict[str, Any] = {"shape": shape, "method": "lsq", "points": len(cloud)}
     if ransac is not None:
         options: dict[str, Any] = {"iterations": iterations, "seed": seed}
@@ -85,17 +84,18 @@ def fit_command(
     payload["sigma0"] = quantity(fit.sigma0, unit)
     payload["unit"] = cloud.unit
     write_text_atomic(out, dumps_metrics(payload))
-    write_metrics({"fit": payload}, out.parent / "metrics.json")
+    common.write_output_metrics(out, "fit", payload, command_name="cloud fit")
 
     typer.echo(f"{shape} fit ({payload['method']}) to {len(cloud)} points of {src.name}")
     if ransac is not None:
-        typer.echo(f"  inliers {payload['inliers']} within {ransac:g} {unit}")
+        typer.echo(f"  inliers {payload['inliers']} within {common.length_text(ransac, unit)}")
     params = fit.parameters()
     std = params.pop("std")
     for key, value in params.items():
-        suffix = "" if key in ("normal", "direction", "axis") else f" {unit}"
+        suffix = "" if key in ("normal", "direction", "axis") or not unit else f" {unit}"
         typer.echo(f"  {key}: {_fmt(value)} ± {_fmt(std.get(key, float('nan')))}{suffix}")
-    typer.echo(f"  RMS {fit.rms:.6g} {unit}, sigma0 {fit.sigma0:.6g} {unit}")
+    u = f" {unit}" if unit else ""
+    typer.echo(f"  RMS {fit.rms:.6g}{u}, sigma0 {fit.sigma0:.6g}{u}")
 
 
 def _fmt(value: Any) -> str:
@@ -106,4 +106,4 @@ def _fmt(value: Any) -> str:
 
 def register(app: typer.Typer) -> None:
     """Add ``fit`` to the ``cloud`` sub-app."""
-    app.command("fit")(fit_command)
+    common.command(app, "fit")(fit_command)

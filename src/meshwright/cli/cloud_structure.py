@@ -13,19 +13,11 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from meshwright.core.errors import FormatError, ValidationError
+from meshwright.cli import common
+from meshwright.core.errors import ValidationError
 from meshwright.core.pointcloud import PointCloud
 
-_OUT_HELP = "Output point cloud (PLY, PCD, XYZ, ...); metrics.json is written beside it."
-
-
-def _load_cloud(path: Path) -> PointCloud:
-    from meshwright.io import load
-
-    obj = load(path)
-    if not isinstance(obj, PointCloud):
-        raise FormatError(f"holds a {type(obj).__name__}, not a point cloud", path=path)
-    return obj
+_OUT_HELP = "Output point cloud (PLY, PCD, XYZ, ...); OUT-stem.metrics.json is written beside it."
 
 
 def _parse_xyz(text: str, name: str) -> np.ndarray:
@@ -38,19 +30,18 @@ def _parse_xyz(text: str, name: str) -> np.ndarray:
     return np.array(values)
 
 
-def _finish(cloud: PointCloud, out: Path, metrics: dict[str, Any], summary: str) -> None:
-    from meshwright.io import save
-    from meshwright.report.metrics import write_metrics
-
-    save(cloud, out)
-    write_metrics(metrics, out.parent / "metrics.json")
+def _finish(
+    cloud: PointCloud, out: Path, section: str, metrics: dict[str, Any], summary: str
+) -> None:
+    common.save_output(cloud, out, what=f"{section} result")
+    common.write_output_metrics(out, section, metrics, command_name=f"cloud {section}")
     typer.echo(summary)
 
 
 def register(app: typer.Typer) -> None:
     """Add the ``normals``, ``segment`` and ``merge`` commands to ``app`` (``cloud`` sub-app)."""
 
-    @app.command("normals")
+    @common.command(app, "normals")
     def normals_command(
         cloud_in: Annotated[Path, typer.Argument(metavar="IN", help="Input point cloud.")],
         out: Annotated[Path, typer.Option(help=_OUT_HELP)],
@@ -77,10 +68,12 @@ def register(app: typer.Typer) -> None:
         )
         from meshwright.report.metrics import quantity
 
-        cloud = _load_cloud(cloud_in)
+        view = _parse_xyz(towards, "--towards") if towards is not None else None
+        cloud = common.load_cloud(cloud_in, min_points=3)
+        common.check_length(radius, "--radius", cloud.points, common.unit_of(cloud))
         result = estimate_normals(cloud, k=k, radius=radius)
-        if towards is not None:
-            result = orient_normals_towards(result, _parse_xyz(towards, "--towards"))
+        if view is not None:
+            result = orient_normals_towards(result, view)
         else:
             result = orient_normals_consistent(result, k=min(k, 10))
             attrs = {n: v for n, v in result.attributes.items() if n != "orientation_component"}
@@ -89,10 +82,9 @@ def register(app: typer.Typer) -> None:
         degenerate = int(np.count_nonzero(np.isnan(curv)))
         median = float(np.nanmedian(curv)) if degenerate < len(curv) else float("nan")
         metrics = {
-            "command": "cloud normals",
             "points": len(result),
             "k": k,
-            "radius": None if radius is None else quantity(radius, cloud.unit or "unit"),
+            "radius": None if radius is None else quantity(radius, common.unit_of(cloud)),
             "orientation": "towards" if towards is not None else "consistent",
             "degenerate_neighbourhoods": degenerate,
             "curvature_median": median,
@@ -100,12 +92,13 @@ def register(app: typer.Typer) -> None:
         _finish(
             result,
             out,
+            "normals",
             metrics,
             f"{len(result)} normals, median curvature {median:.4g}, "
             f"{degenerate} degenerate neighbourhoods -> {out}",
         )
 
-    @app.command("segment")
+    @common.command(app, "segment")
     def segment_command(
         cloud_in: Annotated[Path, typer.Argument(metavar="IN", help="Input point cloud.")],
         out: Annotated[Path, typer.Option(help=_OUT_HELP + " Labels: point attribute `segment`.")],
@@ -134,10 +127,13 @@ def register(app: typer.Typer) -> None:
         from meshwright.cloud.segmentation import explode, segment_planes
         from meshwright.report.metrics import quantity
 
-        cloud = _load_cloud(cloud_in)
-        unit = cloud.unit or "unit"
+        common.require_choice(method, "--method", ("explode", "plane"))
+        if not (distance > 0 and np.isfinite(distance)):
+            raise ValidationError(f"`--distance` must be a finite length > 0, got {distance!r}")
+        cloud = common.load_cloud(cloud_in)
+        unit = common.unit_of(cloud)
+        common.check_length(distance, "--distance", cloud.points, unit)
         metrics: dict[str, Any] = {
-            "command": "cloud segment",
             "method": method,
             "distance": quantity(distance, unit),
         }
@@ -163,11 +159,12 @@ def register(app: typer.Typer) -> None:
         _finish(
             cloud.with_attribute("segment", labels),
             out,
+            "segment",
             metrics,
             f"{n_seg} segments (sizes {sizes[:10]}), {unassigned} points unassigned -> {out}",
         )
 
-    @app.command("merge")
+    @common.command(app, "merge")
     def merge_command(
         clouds_in: Annotated[
             list[Path], typer.Argument(metavar="IN...", help="Point clouds, same unit.")
@@ -184,16 +181,17 @@ def register(app: typer.Typer) -> None:
         from meshwright.cloud.merge import merge, merge_close_points
         from meshwright.report.metrics import quantity
 
-        clouds = [_load_cloud(p) for p in clouds_in]
+        if distance is not None and not (distance > 0 and np.isfinite(distance)):
+            raise ValidationError(f"`--distance` must be a finite length > 0, got {distance!r}")
+        clouds = [common.load_cloud(p) for p in clouds_in]
         merged = merge(clouds, source_attribute="source")
         n_in = len(merged)
         if distance is not None:
             merged = merge_close_points(merged, distance).cloud
         metrics = {
-            "command": "cloud merge",
             "inputs": [str(p) for p in clouds_in],
             "points_in": n_in,
             "points_out": len(merged),
-            "distance": None if distance is None else quantity(distance, merged.unit or "unit"),
+            "distance": None if distance is None else quantity(distance, common.unit_of(merged)),
         }
-        _finish(merged, out, metrics, f"{n_in} points in, {len(merged)} out -> {out}")
+        _finish(merged, out, "merge", metrics, f"{n_in} points in, {len(merged)} out -> {out}")

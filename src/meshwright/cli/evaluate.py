@@ -12,6 +12,8 @@ from typing import Annotated
 
 import typer
 
+from meshwright.cli import common
+
 app = typer.Typer(
     help="Evaluate results against ground truth.",
     no_args_is_help=True,
@@ -20,7 +22,7 @@ app = typer.Typer(
 )
 
 
-@app.command("stereo")
+@common.command(app, "stereo", unit=False, out=None, outputs=("json_out",))
 def stereo_command(
     disparity: Annotated[Path, typer.Argument(help="Estimated disparity PFM (inf = none).")],
     gt: Annotated[Path, typer.Argument(help="Ground truth: PGM/PNG (value = d * scale) or PFM.")],

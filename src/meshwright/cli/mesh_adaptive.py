@@ -1,9 +1,9 @@
-"""``meshwright mesh resample|adaptive|nodal``: regular, adaptive and seed 004 grid meshes.
+"""``meshwright mesh resample|adaptive|nodal``: regular, adaptive and nodal grid meshes (seed 004).
 
 The commands parse options, call :func:`meshwright.surface.resample.resample_mesh`,
 :func:`meshwright.surface.adaptive.adaptive_mesh` and
 :func:`meshwright.surface.nodal.nodal_grid_mesh`, save the mesh with :func:`meshwright.io.save`
-(atomic), print a short summary and write ``metrics.json`` beside OUT. No algorithm here.
+(atomic), print a short summary and write ``OUT-stem.metrics.json`` beside OUT. No algorithm here.
 """
 
 from __future__ import annotations
@@ -13,11 +13,12 @@ from typing import Annotated
 
 import typer
 
+from meshwright.cli import common
 from meshwright.cli.mesh_io import load_points, write_mesh_output
 from meshwright.core.errors import ValidationError
 
 _IN_HELP = "Input point cloud (or mesh: its vertices are used); any format meshwright reads."
-_OUT_HELP = "Output mesh file (.ply, .obj, .glb); metrics.json is written beside it."
+_OUT_HELP = "Output mesh file (.ply, .obj, .glb); OUT-stem.metrics.json is written beside it."
 _PLANE_HELP = "Projection plane: 'fit' (least-squares plane), 'xy', or a normal 'nx,ny,nz'."
 
 
@@ -58,7 +59,7 @@ def resample_command(
     ] = None,
     plane: Annotated[str, typer.Option("--plane", help=_PLANE_HELP)] = "fit",
 ) -> None:
-    """Regular resampling mesh with noise reduction (seed 000)."""
+    """Regular resampling mesh with noise reduction (local quadric fit, outliers rejected)."""
     from meshwright.surface.resample import resample_mesh
 
     cloud = load_points(src)
@@ -110,6 +111,12 @@ def adaptive_command(
         f"{cloud.unit or ''} ({state})"
     )
     write_mesh_output(mesh, out, "adaptive", {**stats.as_metrics(), "plane": plane})
+    if not stats.converged:
+        common.check_failed(
+            f"adaptive meshing did not reach --max-deviation {max_deviation:g} in "
+            f"{max_iterations} passes (max deviation {stats.max_deviation:.4g}); raise "
+            "--max-iterations or --max-deviation"
+        )
 
 
 def nodal_command(
@@ -124,12 +131,12 @@ def nodal_command(
         str,
         typer.Option(
             "--depth",
-            help="'point': vertices are the selected points (seed 004); 'fit': their height "
-            "from a local quadric through the points within spacing / 2 (less noise).",
+            help="'point': vertices are the selected points (laser-scanner method); 'fit': "
+            "their height from a local quadric through the points within spacing / 2 (less noise).",
         ),
     ] = "point",
 ) -> None:
-    """Seed 004's nodal grid mesh (equilateral grid, nodal point repositioning A/B/C)."""
+    """Nodal grid mesh: equilateral grid, nodal points moved onto the data (criteria A/B/C)."""
     from meshwright.surface.nodal import nodal_grid_mesh
 
     cloud = load_points(src)
@@ -143,6 +150,6 @@ def nodal_command(
 
 def register(app: typer.Typer) -> None:
     """Add ``resample``, ``adaptive`` and ``nodal`` to ``app`` (the ``mesh`` sub-app)."""
-    app.command("resample")(resample_command)
-    app.command("adaptive")(adaptive_command)
-    app.command("nodal")(nodal_command)
+    common.command(app, "resample")(resample_command)
+    common.command(app, "adaptive")(adaptive_command)
+    common.command(app, "nodal")(nodal_command)

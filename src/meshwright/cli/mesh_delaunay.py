@@ -3,8 +3,8 @@
 The commands parse options, call :func:`meshwright.surface.delaunay.delaunay_25d`,
 :func:`meshwright.surface.breaklines.constrained_delaunay_25d` or
 :func:`meshwright.surface.grid_mesh.organised_grid_mesh`, save the mesh with
-:func:`meshwright.io.save` (atomic), print a short summary and write ``metrics.json`` beside
-OUT. They hold no algorithm of their own.
+:func:`meshwright.io.save` (atomic), print a short summary and write
+``OUT-stem.metrics.json`` beside OUT. They hold no algorithm of their own.
 
 ``mesh grid`` reads organised inputs: a Cyberware/Stanford PLY with an ``element range_grid``
 (:func:`meshwright.io.range_grid.read_range_grid`) or an organised PCD (HEIGHT > 1: its
@@ -20,10 +20,11 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
+from meshwright.cli import common
 from meshwright.cli.mesh_io import load_points, write_mesh_output
 from meshwright.core.errors import FormatError, ValidationError
 
-_OUT_HELP = "Output mesh file (.ply, .obj, .glb); metrics.json is written beside it."
+_OUT_HELP = "Output mesh file (.ply, .obj, .glb); OUT-stem.metrics.json is written beside it."
 
 
 def _vector(text: str | None, option: str) -> np.ndarray | None:
@@ -45,9 +46,7 @@ def _load_breaklines(path: Path) -> list[np.ndarray]:
 
     cloud = load_points(path)
     if "track_id" not in cloud.attributes:
-        raise FormatError(
-            "breaklines file has no polylines: give a seed 000 edge list (.edg)", path=path
-        )
+        raise FormatError("breaklines file has no polylines: give a 3D edge list (.edg)", path=path)
     return polylines_from_cloud(cloud)
 
 
@@ -82,9 +81,7 @@ def delaunay_command(
     ] = None,
     breaklines: Annotated[
         Path | None,
-        typer.Option(
-            "--breaklines", help="Seed 000 edge list (.edg): polylines forced in as edges."
-        ),
+        typer.Option("--breaklines", help="3D edge list (.edg): polylines forced in as edges."),
     ] = None,
     clearance: Annotated[
         float,
@@ -140,7 +137,7 @@ def _read_grid(path: Path) -> tuple[np.ndarray, np.ndarray | None, str | None]:
         head = read_bytes(path)[:65536]
         end = head.find(b"end_header")
         if b"element range_grid" in (head if end < 0 else head[:end]):
-            return read_range_grid(path), None, None
+            return read_range_grid(path), None, common.STATE.unit
     cloud = load_points(path)
     if "grid_shape" not in cloud.meta or "pixel_index" not in cloud.attributes:
         raise FormatError(
@@ -178,5 +175,5 @@ def grid_command(
 
 def register(app: typer.Typer) -> None:
     """Add ``delaunay`` and ``grid`` to ``app`` (the ``mesh`` sub-app)."""
-    app.command("delaunay")(delaunay_command)
-    app.command("grid")(grid_command)
+    common.command(app, "delaunay")(delaunay_command)
+    common.command(app, "grid")(grid_command)

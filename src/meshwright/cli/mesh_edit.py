@@ -3,7 +3,8 @@
 The commands parse options, call :mod:`meshwright.surface.holes`,
 :mod:`meshwright.surface.spikes`, :mod:`meshwright.surface.smoothing` and
 :mod:`meshwright.surface.decimate`, save the result with :func:`meshwright.io.save` (atomic),
-print a short summary and write ``metrics.json`` beside OUT. They hold no algorithm of their own.
+print a short summary and write ``OUT-stem.metrics.json`` beside OUT. They hold no algorithm
+of their own.
 """
 
 from __future__ import annotations
@@ -13,11 +14,14 @@ from typing import Annotated
 
 import typer
 
+from meshwright.cli import common
 from meshwright.cli.mesh_io import load_mesh, write_mesh_output
 from meshwright.core.errors import ValidationError
 
 _IN_HELP = "Input triangle mesh file (PLY, OBJ, glTF, ...)."
-_OUT_HELP = "Output mesh file (suffix picks the format); metrics.json is written beside it."
+_OUT_HELP = (
+    "Output mesh file (suffix picks the format); OUT-stem.metrics.json is written beside it."
+)
 
 
 def fill_holes_command(
@@ -93,7 +97,7 @@ def despike_command(
         int, typer.Option("--iterations", min=1, help="Detection passes at most.")
     ] = 5,
 ) -> None:
-    """Move spike vertices back onto the plane of their neighbours (seed 000)."""
+    """Move spike vertices back onto the plane of their neighbours."""
     from meshwright.surface.spikes import remove_spikes
 
     mesh = load_mesh(src)
@@ -186,7 +190,7 @@ def decimate_command(
 
 def register(app: typer.Typer) -> None:
     """Add ``fill-holes``, ``despike``, ``smooth`` and ``decimate`` to ``app`` (``mesh``)."""
-    app.command("fill-holes")(fill_holes_command)
-    app.command("despike")(despike_command)
-    app.command("smooth")(smooth_command)
-    app.command("decimate")(decimate_command)
+    common.command(app, "fill-holes")(fill_holes_command)
+    common.command(app, "despike")(despike_command)
+    common.command(app, "smooth")(smooth_command)
+    common.command(app, "decimate")(decimate_command)

@@ -2,8 +2,9 @@
 
 The commands parse options, call :func:`meshwright.surface.poisson.poisson_mesh` and
 :func:`meshwright.surface.ball_pivoting.ball_pivoting_mesh`, save the mesh with
-:func:`meshwright.io.save`, print a short summary and write ``metrics.json`` beside OUT. They
-hold no algorithm of their own. A mesh given as input is used as a cloud of its vertices (with
+:func:`meshwright.io.save`, print a short summary and write ``OUT-stem.metrics.json`` beside
+OUT. They hold no algorithm of their own. A mesh given as input is used as a cloud of its
+vertices (with
 its vertex normals, or area-weighted face normals when it has none).
 """
 
@@ -14,6 +15,7 @@ from typing import Annotated, Any
 
 import typer
 
+from meshwright.cli import common
 from meshwright.cli.mesh_io import load_points, parse_floats, write_mesh_output
 from meshwright.core.errors import ValidationError
 
@@ -27,7 +29,10 @@ def _length(value: float | None, unit: str | None) -> Any:
 
 
 _IN_HELP = "Input point cloud (or mesh: its vertices are used) file."
-_OUT_HELP = "Output mesh file (suffix picks the format, e.g. .ply); metrics.json is written beside."
+_OUT_HELP = (
+    "Output mesh file (suffix picks the format, e.g. .ply); OUT-stem.metrics.json is written "
+    "beside it."
+)
 _VIEW_HELP = (
     "Sensor position 'x,y,z' (cloud unit) to orient estimated normals towards; without it "
     "they are oriented by propagation (outwards on closed surfaces). Unused when IN has normals."
@@ -139,5 +144,5 @@ def bpa_command(
 
 def register(app: typer.Typer) -> None:
     """Add ``poisson`` and ``bpa`` to ``app`` (the ``mesh`` sub-app)."""
-    app.command("poisson")(poisson_command)
-    app.command("bpa")(bpa_command)
+    common.command(app, "poisson")(poisson_command)
+    common.command(app, "bpa")(bpa_command)

@@ -1,7 +1,8 @@
 """``meshwright mesh remesh IN --out OUT``: isotropic remeshing to raise triangle quality.
 
 Parses options, calls :func:`meshwright.surface.remesh.isotropic_remesh`, saves with
-:func:`meshwright.io.save` (atomic), prints a summary and writes ``metrics.json`` beside OUT.
+:func:`meshwright.io.save` (atomic), prints a summary and writes ``OUT-stem.metrics.json``
+beside OUT.
 """
 
 from __future__ import annotations
@@ -11,8 +12,7 @@ from typing import Annotated
 
 import typer
 
-from meshwright.core.errors import FormatError
-from meshwright.core.mesh import Mesh
+from meshwright.cli import common
 
 
 def remesh_command(
@@ -20,7 +20,8 @@ def remesh_command(
     out: Annotated[
         Path,
         typer.Option(
-            "--out", help="Output mesh file (suffix picks the format); metrics.json beside it."
+            "--out",
+            help="Output mesh file (suffix picks the format); OUT-stem.metrics.json beside it.",
         ),
     ],
     target_edge: Annotated[
@@ -50,13 +51,9 @@ def remesh_command(
     ] = None,
 ) -> None:
     """Isotropic remeshing (pymeshlab): near-equilateral triangles, before/after reliability."""
-    from meshwright.io import load, save
-    from meshwright.report.metrics import write_metrics
     from meshwright.surface.remesh import isotropic_remesh
 
-    mesh = load(src)
-    if not isinstance(mesh, Mesh):
-        raise FormatError(f"holds a {type(mesh).__name__}, not a triangle mesh", path=src)
+    mesh = common.load_mesh(src)
     result = isotropic_remesh(
         mesh,
         target_edge=target_edge,
@@ -64,18 +61,20 @@ def remesh_command(
         feature_angle_deg=feature_angle,
         max_surface_distance=max_surface_distance,
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save(result.mesh, out)
-    path = write_metrics({"remesh": result.to_metrics()}, out.parent / "metrics.json")
-    unit = mesh.unit or "unit"
+    common.save_output(result.mesh, out, what="remeshed mesh")
+    path = common.write_output_metrics(
+        out, "remesh", result.to_metrics(), command_name="mesh remesh"
+    )
+    unit = common.unit_of(mesh)
     typer.echo(
         f"remesh: {result.n_faces_before} -> {result.n_faces_after} faces, reliability "
         f"{result.reliability_before:.4f} -> {result.reliability_after:.4f}, deviation RMS "
-        f"{result.deviation.rms:.4g} {unit}, max {result.deviation.hausdorff:.4g} {unit}"
+        f"{common.length_text(result.deviation.rms, unit)}, max "
+        f"{common.length_text(result.deviation.hausdorff, unit)}"
     )
     typer.echo(f"wrote {out} and {path}")
 
 
 def register(app: typer.Typer) -> None:
     """Add ``remesh`` to ``app`` (the ``mesh`` sub-app)."""
-    app.command("remesh")(remesh_command)
+    common.command(app, "remesh")(remesh_command)

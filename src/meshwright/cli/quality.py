@@ -13,6 +13,7 @@ from typing import Annotated, Any
 
 import typer
 
+from meshwright.cli import common
 from meshwright.cli.mesh_io import load_mesh
 from meshwright.core.errors import FormatError
 from meshwright.core.mesh import Mesh
@@ -20,9 +21,7 @@ from meshwright.core.pointcloud import PointCloud
 
 
 def _load_reference(path: Path) -> Mesh | PointCloud:
-    from meshwright.io import load
-
-    obj = load(path)
+    obj = common.load_any(path)
     if isinstance(obj, Mesh) and obj.n_faces == 0:
         return obj.to_pointcloud()
     if not isinstance(obj, Mesh | PointCloud):
@@ -38,7 +37,7 @@ def _number(value: float, digits: int = 4) -> str:
 
 def format_quality(metrics: dict[str, Any]) -> str:
     """A few readable lines from ``QualityReport.to_metrics()`` output."""
-    unit = metrics.get("unit") or "(mesh unit)"
+    unit = metrics.get("unit") or ""
     ma = metrics["min_angle_deg"]
     lines = [
         f"faces {metrics['n_faces']}, vertices {metrics['n_vertices']}, "
@@ -85,14 +84,16 @@ def quality_command(
             "--angle-threshold",
             min=0.0,
             max=60.0,
-            help="Seed 003 eq. 14 minimum-angle threshold, degrees (default 30 = pi/6).",
+            help="Mesh reliability counts triangles whose minimum angle is at least this, "
+            "degrees (default 30 = pi/6).",
         ),
     ] = 30.0,
     bins: Annotated[
         int, typer.Option("--bins", min=1, help="Histogram bins of the deviation.")
     ] = 20,
 ) -> None:
-    """Mesh quality report: seed 003 Table II and eq. 14 reliability, topology, deviation."""
+    """Mesh quality report: reliability (share of triangles with a minimum angle >= the
+    threshold), angle, area and edge statistics, topology, deviation from a reference."""
     from meshwright.report.metrics import write_metrics
     from meshwright.surface.quality import mesh_quality
 
@@ -101,10 +102,9 @@ def quality_command(
     report = mesh_quality(
         mesh, angle_threshold=math.radians(angle_threshold), reference=ref, deviation_bins=bins
     )
-    metrics = {"file": str(mesh_path), **report.to_metrics()}
+    metrics = {**common.command_record("quality"), "file": str(mesh_path), **report.to_metrics()}
     if reference is not None:
         metrics["reference"] = str(reference)
-    json_out.parent.mkdir(parents=True, exist_ok=True)
     write_metrics(metrics, json_out)
     typer.echo(format_quality(metrics))
     typer.echo(f"wrote {json_out}")
@@ -112,4 +112,4 @@ def quality_command(
 
 def register(app: typer.Typer) -> None:
     """Add the top-level ``quality`` command to ``app``."""
-    app.command("quality")(quality_command)
+    common.command(app, "quality", out=None, outputs=("json_out",))(quality_command)

@@ -15,6 +15,7 @@ from typing import Annotated
 
 import typer
 
+from meshwright.cli import common
 from meshwright.core.errors import MeshwrightError, ValidationError
 
 
@@ -52,32 +53,50 @@ def register_command(
     ] = True,
     up: Annotated[
         str,
-        typer.Option("--up", help="World axis shown upwards in the picture: +z, +y (bunny), -y."),
-    ] = "+z",
+        typer.Option(
+            "--up",
+            help="World axis shown upwards in the picture: auto (from the data), +z, +y "
+            "(the bunny), -y, ...",
+        ),
+    ] = "auto",
 ) -> None:
     """Register scans with no initial guess; poses into the first scan's frame."""
     from meshwright.cloud.multiscan import register_scans
+    from meshwright.cloud.spacing import extent
     from meshwright.core.atomic import write_text_atomic
     from meshwright.core.pointcloud import PointCloud
-    from meshwright.io import load, save
+    from meshwright.io import save
     from meshwright.report.metrics import quantity
     from meshwright.report.run import open_run
+    from meshwright.report.views import resolve_up
 
+    # everything is checked before the run folder is created
     if len(scans) < 2:
         raise ValidationError("`register` needs at least two scans")
+    common.require_choice(method, "--method", ("auto", "ransac", "fgr"))
+    for name, size in (("--voxel", voxel), ("--merged-voxel", merged_voxel)):
+        if size is not None and not (0 < size < float("inf")):
+            raise ValidationError(f"`{name}` must be a finite length > 0, got {size!r}")
+    if up != "auto":
+        resolve_up(up)  # a bad axis name fails here, before any work
     clouds = []
     for path in scans:
-        obj = load(path)
-        if not isinstance(obj, PointCloud):
-            points = getattr(obj, "vertices", None)
-            if points is None:
-                raise ValidationError(f"{path}: holds no points")
-            obj = PointCloud(points, unit=getattr(obj, "unit", None))
-        clouds.append(obj.replace(attributes={}, normals=None))
+        cloud = common.load_points(path, min_points=3)
+        if extent(cloud.points) == 0:
+            raise ValidationError(
+                f"{path}: all {len(cloud)} points are identical: nothing to register"
+            )
+        clouds.append(cloud.replace(attributes={}, normals=None))
     names = [p.name for p in scans]
-    from meshwright.report.views import up_basis
-
-    up_basis(up)  # a bad axis name fails here, before any work
+    unit = common.unit_of(clouds[0])
+    if voxel is not None:
+        largest = max(extent(c.points) for c in clouds)
+        if voxel >= largest / 4:
+            raise ValidationError(
+                f"`--voxel` {common.length_text(voxel, unit)} is too coarse for scans spanning "
+                f"at most {common.length_text(largest, unit)}: use at most a quarter of that "
+                f"(default: chosen from the scans, about a fifteenth of their RMS radius)"
+            )
     config = {
         "scans": [str(p) for p in scans],
         "voxel": voxel,
@@ -88,15 +107,12 @@ def register_command(
     with open_run(out, pipeline="register", config=config, command=sys.argv) as run:
         for p, c in zip(scans, clouds, strict=True):
             run.add_input(p.name, f"{len(c)} points")
-        if method not in ("fgr", "ransac", "auto"):
-            raise ValidationError(f"`--method` must be 'ransac', 'fgr' or 'auto', got {method!r}")
         result = register_scans(
             clouds,
             voxel=voxel,
             seed=seed,
             method=method,  # type: ignore[arg-type]
         )
-        unit = clouds[0].unit or "unit"
         poses = {
             name: result.poses[k].as_matrix().tolist()
             for k, name in enumerate(names)
@@ -125,6 +141,15 @@ def register_command(
                 "cycle_gap": quantity(pr.gap_deg, "deg"),
                 "reasons": list(pr.result.reasons),
             }
+        n_placed = int(result.placed.sum())
+        if n_placed < len(clouds):
+            common.check_failed(
+                f"registration placed {n_placed} of {len(clouds)} scans: "
+                + "; ".join(result.reasons)
+            )
+        elif not result.ok:
+            common.check_failed("registration checks failed: " + "; ".join(result.reasons))
+        run.add_metrics(common.command_record("register"))
         run.add_metrics(
             {
                 "register": {
@@ -146,7 +171,8 @@ def register_command(
             run.add_warning(reason)
         if render:
             try:
-                run.render("merged scans", merged, "merged.png", up=up)
+                up_axis = resolve_up(up, merged.points, scans[0])
+                run.render("merged scans", merged, "merged.png", up=up_axis)
             except MeshwrightError as exc:  # a missing GL backend must not fail the run
                 run.add_warning(f"no render: {exc}")
     n_ok = sum(pr.used for pr in result.pairs)
@@ -160,4 +186,4 @@ def register_command(
 
 def register(app: typer.Typer) -> None:
     """Add the root command ``register`` to ``app``."""
-    app.command("register")(register_command)
+    common.command(app, "register", out="folder")(register_command)

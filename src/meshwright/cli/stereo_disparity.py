@@ -12,6 +12,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
+from meshwright.cli import common
 from meshwright.core.errors import ValidationError
 
 _METHOD_HELP = (
@@ -24,7 +25,7 @@ _MODE_HELP = "SGBM path mode: 3way (default), hh (8 paths, slower), sgbm, hh4."
 def register(app: typer.Typer) -> None:
     """Add the ``disparity`` command to ``app`` (the ``stereo`` sub-app)."""
 
-    @app.command("disparity")
+    @common.command(app, "disparity", unit=False)
     def disparity_command(
         left: Annotated[Path, typer.Argument(help="Rectified left image (PNG, JPEG, ...).")],
         right: Annotated[Path, typer.Argument(help="Rectified right image, same size.")],

@@ -16,6 +16,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
+from meshwright.cli import common
 from meshwright.core.camera import Camera
 from meshwright.core.errors import ValidationError
 
@@ -61,7 +62,7 @@ def _write_png(path: Path, image: np.ndarray) -> None:
 def register(app: typer.Typer) -> None:
     """Add the ``rectify`` command to ``app`` (the ``stereo`` sub-app)."""
 
-    @app.command("rectify")
+    @common.command(app, "rectify", unit=False, out="folder")
     def rectify_command(
         rig: Annotated[
             Path, typer.Argument(help="Rig file (cameras JSON with a 'left' and a 'right').")

@@ -14,6 +14,7 @@ from typing import Annotated, Any
 
 import typer
 
+from meshwright.cli import common
 from meshwright.core.errors import ConfigError
 
 _RUN_HELP = """Reconstruct a measured mesh from a stereo rig (seed 003), with a report.
@@ -76,7 +77,7 @@ def build_config(
 def register(app: typer.Typer) -> None:
     """Add the ``run`` and ``synth`` commands to ``app`` (the ``stereo`` sub-app)."""
 
-    @app.command("run", help=_RUN_HELP)
+    @common.command(app, "run", help=_RUN_HELP, out="folder", unit=False)
     def run_command(
         out: Annotated[Path, typer.Option("--out", help="Run folder (created).")],
         boards: Annotated[
@@ -168,7 +169,7 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"report: {result.report}")
         typer.echo(f"metrics: {result.metrics_path}")
 
-    @app.command("synth")
+    @common.command(app, "synth", unit=False, out=None)
     def synth_command(
         out_dir: Annotated[Path, typer.Argument(help="Folder to write the capture into.")],
         cameras: Annotated[int, typer.Option("--cameras", min=2, help="Cameras (3).")] = 3,

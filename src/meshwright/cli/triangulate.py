@@ -14,6 +14,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
+from meshwright.cli import common
 from meshwright.core.camera import Camera
 from meshwright.core.errors import FormatError
 from meshwright.core.pointcloud import PointCloud
@@ -209,4 +210,4 @@ def triangulate_command(
 
 def register(app: typer.Typer) -> None:
     """Add the ``triangulate`` command to ``app`` (the root meshwright app)."""
-    app.command("triangulate")(triangulate_command)
+    common.command(app, "triangulate")(triangulate_command)
