@@ -96,6 +96,7 @@ def register(app: typer.Typer) -> None:
         ] = 32,
     ) -> None:
         """Rectify a stereo pair: rows of both images become epipolar lines."""
+        from meshwright.core.atomic import ensure_folder
         from meshwright.io.cameras import read_cameras_and_unit, write_cameras
         from meshwright.report.metrics import quantity, write_metrics
         from meshwright.stereo.rectify import (
@@ -114,7 +115,7 @@ def register(app: typer.Typer) -> None:
             img_l, img_r = (np.dstack([i] * 3) if i.ndim == 2 else i for i in (img_l, img_r))
         rect = rectify_rig(cam_l, cam_r, alpha=alpha, zero_disparity=zero_disparity)
         rect_l, rect_r = rectify_pair(rect, img_l, img_r)
-        out.mkdir(parents=True, exist_ok=True)
+        ensure_folder(out)
         _write_png(out / "left_rectified.png", rect_l)
         _write_png(out / "right_rectified.png", rect_r)
         _write_png(out / "epipolar.png", epipolar_lines_image(rect_l, rect_r, spacing=line_spacing))

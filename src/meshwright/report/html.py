@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from meshwright import __version__
-from meshwright.core.atomic import write_text_atomic
+from meshwright.core.atomic import ensure_folder, write_text_atomic
 from meshwright.core.errors import ValidationError
 from meshwright.report.metrics import flatten_metrics, format_number, is_quantity, to_jsonable
 
@@ -183,7 +183,7 @@ def write_report(
         path of the report file.
     """
     folder = Path(out_dir)
-    folder.mkdir(parents=True, exist_ok=True)
+    ensure_folder(folder)
     stamp = (created or _dt.datetime.now().astimezone()).isoformat(timespec="seconds")
     all_warnings = list(map(str, warnings))
     figures = []

@@ -41,7 +41,7 @@ from types import TracebackType
 from typing import Any
 
 from meshwright import __version__
-from meshwright.core.atomic import write_text_atomic
+from meshwright.core.atomic import ensure_folder, write_text_atomic
 from meshwright.core.errors import ConfigError, FormatError, ValidationError
 from meshwright.report.html import write_report
 from meshwright.report.metrics import (
@@ -127,7 +127,7 @@ class RunOutput:
                 f"artifact name must be a relative path inside the run folder, got {name!r}"
             )
         target = self.out_dir.joinpath(*rel.parts)
-        target.parent.mkdir(parents=True, exist_ok=True)
+        ensure_folder(target.parent)
         return target
 
     # -- report content -------------------------------------------------------------------
@@ -262,7 +262,7 @@ def open_run(
         raise ConfigError(
             f"output folder {folder} is not empty; choose another or allow overwriting"
         )
-    folder.mkdir(parents=True, exist_ok=True)
+    ensure_folder(folder)
     run = RunOutput(
         folder, pipeline=pipeline, config=config_to_dict(config), command=command, title=title
     )
