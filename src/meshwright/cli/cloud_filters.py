@@ -150,6 +150,10 @@ def downsample_command(
         param = {"even": even}
     if random is not None and random > len(cloud):
         common.progress.note(f"--random {random} is more than the {len(cloud):,} points: kept all")
+    if (voxel is not None or grid is not None) and len(result) < 3 <= len(cloud):
+        common.check_failed(
+            f"down-sampling left {len(result)} of {len(cloud):,} points; use a smaller size"
+        )
     typer.echo(f"downsample ({chosen[0]}): {len(cloud)} -> {len(result)} points")
     _finish(
         result,
@@ -163,10 +167,6 @@ def downsample_command(
             **param,
         },
     )
-    if len(result) < 3 and len(cloud) >= 3:
-        common.check_failed(
-            f"down-sampling left {len(result)} of {len(cloud):,} points; use a smaller size"
-        )
 
 
 def denoise_command(

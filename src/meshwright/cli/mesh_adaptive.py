@@ -105,18 +105,21 @@ def adaptive_command(
         plane=_plane(plane),
     )
     state = "converged" if stats.converged else "NOT converged"
+    unit = common.unit_of(cloud)
+    passes = len(stats.iterations) - 1
     typer.echo(
-        f"adaptive: {stats.n_rough_faces} rough -> {stats.n_faces} faces in "
-        f"{len(stats.iterations) - 1} passes, max deviation {stats.max_deviation:.4g} "
-        f"{cloud.unit or ''} ({state})"
+        f"adaptive: {stats.n_rough_faces} rough -> {stats.n_faces} faces in {passes} passes, "
+        f"max deviation {common.length_text(stats.max_deviation, unit)} ({state})"
     )
-    write_mesh_output(mesh, out, "adaptive", {**stats.as_metrics(), "plane": plane})
     if not stats.converged:
         common.check_failed(
-            f"adaptive meshing did not reach --max-deviation {max_deviation:g} in "
-            f"{max_iterations} passes (max deviation {stats.max_deviation:.4g}); raise "
-            "--max-iterations or --max-deviation"
+            f"adaptive meshing did not reach --max-deviation "
+            f"{common.length_text(max_deviation, unit)}: max deviation "
+            f"{common.length_text(stats.max_deviation, unit)} after {passes} refinement passes "
+            f"(at most {max_iterations}; refinement stops when no triangle can be split "
+            "further); raise --max-deviation or give denser data"
         )
+    write_mesh_output(mesh, out, "adaptive", {**stats.as_metrics(), "plane": plane})
 
 
 def nodal_command(

@@ -98,7 +98,7 @@ class AdaptiveStats:
         """Plain dict for ``metrics.json`` (lengths as quantities in the cloud unit)."""
         from meshwright.report.metrics import quantity
 
-        unit = self.unit or "unit"
+        unit = self.unit or ""
         return {
             "converged": self.converged,
             "max_deviation": quantity(self.max_deviation, unit),

@@ -87,7 +87,7 @@ class NodalStats:
         """Plain dict for ``metrics.json`` (lengths as quantities in the cloud unit)."""
         from meshwright.report.metrics import quantity
 
-        unit = self.unit or "unit"
+        unit = self.unit or ""
         return {
             "n_points": self.n_points,
             "n_grid_nodes": self.n_grid_nodes,

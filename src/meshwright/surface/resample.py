@@ -101,7 +101,7 @@ class ResampleStats:
         """Plain dict for ``metrics.json`` (lengths as quantities in the cloud unit)."""
         from meshwright.report.metrics import quantity
 
-        unit = self.unit or "unit"
+        unit = self.unit or ""
         return {
             "n_points": self.n_points,
             "n_rejected": self.n_rejected,
