@@ -115,11 +115,11 @@ def test_nodal_from_mesh_input(app: typer.Typer, relief_file, tmp_path: Path) ->
 def test_bad_input(app: typer.Typer, relief_file, tmp_path: Path) -> None:
     path, _ = relief_file
     out = tmp_path / "x.ply"
-    with pytest.raises(MeshwrightError, match="`spacing`"):
+    with pytest.raises(MeshwrightError, match="`--spacing` must be a finite length > 0"):
         _run(app, ["resample", str(path), "--out", str(out), "--spacing", "0"])
     with pytest.raises(MeshwrightError, match="`--plane`"):
         _run(app, ["nodal", str(path), "--out", str(out), "--spacing", "2", "--plane", "1,2"])
-    with pytest.raises(MeshwrightError, match="`max_deviation`"):
+    with pytest.raises(MeshwrightError, match="`--max-deviation` must be a finite length > 0"):
         _run(app, ["adaptive", str(path), "--out", str(out), "--max-deviation", "-1"])
     with pytest.raises(MeshwrightError, match="no such file"):
         _run(app, ["nodal", str(tmp_path / "missing.ply"), "--out", str(out), "--spacing", "2"])

@@ -13,6 +13,7 @@ from typing import Annotated, Any
 import typer
 
 from meshwright.cli import common
+from meshwright.core import progress
 
 
 def fit_command(
@@ -69,7 +70,8 @@ def fit_command(
                 0.0 if min_radius is None else min_radius,
                 float("inf") if max_radius is None else max_radius,
             )
-        rfit = RANSAC_FITTERS[shape](cloud, ransac, **options)
+        with progress.status("RANSAC fit"):
+            rfit = RANSAC_FITTERS[shape](cloud, ransac, **options)
         fit = rfit.fit
         payload.update(
             method="ransac",

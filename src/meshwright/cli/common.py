@@ -435,6 +435,37 @@ def check_length(
         progress.warn(f"{shown} is less than a thousandth of the point spacing: {scale}")
 
 
+def check_grid_spacing(
+    spacing: float | None,
+    option: str,
+    points: np.ndarray,
+    unit: str | None,
+    *,
+    bytes_per_node: int = 256,
+) -> None:
+    """Refuse a grid spacing that cannot give a meaningful grid over ``points``: not a finite
+    length > 0, far below the point spacing, or with more nodes than the memory budget holds
+    (nodes estimated from the bounding box's two largest sides)."""
+    from meshwright.core.resources import check_memory
+
+    if spacing is None:
+        return
+    if not (spacing > 0 and np.isfinite(spacing)):
+        raise ValidationError(f"`{option}` must be a finite length > 0, got {spacing!r}")
+    check_length(spacing, option, points, unit, error_below_spacing=True)
+    if len(points) < 2:
+        return
+    sides = np.sort(np.ptp(points, axis=0))[::-1]
+    nodes = (sides[0] / spacing + 1) * (sides[1] / spacing + 1)
+    finest = float(np.sqrt(sides[0] * sides[1] / 1e7))
+    check_memory(
+        nodes * bytes_per_node,
+        option=f"{option} {length_text(spacing, unit)}",
+        what=f"a grid of about {nodes:,.0f} nodes",
+        advice=f"use a spacing of at least {length_text(finest, unit)} (10 million nodes)",
+    )
+
+
 # -- outputs --------------------------------------------------------------------------------
 def metrics_path_for(out: Path) -> Path:
     """``crop.ply`` -> ``crop.metrics.json`` (beside it)."""

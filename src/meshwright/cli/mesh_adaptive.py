@@ -15,6 +15,7 @@ import typer
 
 from meshwright.cli import common
 from meshwright.cli.mesh_io import load_points, write_mesh_output
+from meshwright.core import progress
 from meshwright.core.errors import ValidationError
 
 _IN_HELP = "Input point cloud (or mesh: its vertices are used); any format meshwright reads."
@@ -63,9 +64,14 @@ def resample_command(
     from meshwright.surface.resample import resample_mesh
 
     cloud = load_points(src)
-    mesh, stats = resample_mesh(
-        cloud, spacing=spacing, deviation=deviation, radius=radius, plane=_plane(plane)
-    )
+    unit = common.unit_of(cloud)
+    common.check_grid_spacing(spacing, "--spacing", cloud.points, unit)
+    common.check_length(deviation, "--deviation", cloud.points, unit)
+    common.check_length(radius, "--radius", cloud.points, unit)
+    with progress.status("resampling mesh"):
+        mesh, stats = resample_mesh(
+            cloud, spacing=spacing, deviation=deviation, radius=radius, plane=_plane(plane)
+        )
     typer.echo(
         f"resample: {stats.n_nodes} nodes, {stats.n_faces} faces, "
         f"{stats.n_rejected} of {stats.n_points} points rejected, "
@@ -97,13 +103,20 @@ def adaptive_command(
     from meshwright.surface.adaptive import adaptive_mesh
 
     cloud = load_points(src)
-    mesh, stats = adaptive_mesh(
-        cloud,
-        max_deviation=max_deviation,
-        initial_spacing=initial_spacing,
-        max_iterations=max_iterations,
-        plane=_plane(plane),
+    if not (max_deviation > 0 and max_deviation < float("inf")):
+        raise ValidationError(f"`--max-deviation` must be a finite length > 0, got {max_deviation}")
+    common.check_length(max_deviation, "--max-deviation", cloud.points, common.unit_of(cloud))
+    common.check_grid_spacing(
+        initial_spacing, "--initial-spacing", cloud.points, common.unit_of(cloud)
     )
+    with progress.status("adaptive meshing"):
+        mesh, stats = adaptive_mesh(
+            cloud,
+            max_deviation=max_deviation,
+            initial_spacing=initial_spacing,
+            max_iterations=max_iterations,
+            plane=_plane(plane),
+        )
     state = "converged" if stats.converged else "NOT converged"
     unit = common.unit_of(cloud)
     passes = len(stats.iterations) - 1
@@ -143,7 +156,9 @@ def nodal_command(
     from meshwright.surface.nodal import nodal_grid_mesh
 
     cloud = load_points(src)
-    mesh, stats = nodal_grid_mesh(cloud, spacing=spacing, plane=_plane(plane), depth=depth)
+    common.check_grid_spacing(spacing, "--spacing", cloud.points, common.unit_of(cloud))
+    with progress.status("nodal grid meshing"):
+        mesh, stats = nodal_grid_mesh(cloud, spacing=spacing, plane=_plane(plane), depth=depth)
     typer.echo(
         f"nodal: {stats.n_nodes} nodes of {stats.n_grid_nodes}, {stats.n_faces} faces, "
         f"RMS {stats.rms:.4g} {cloud.unit or ''}".rstrip()

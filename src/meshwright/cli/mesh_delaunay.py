@@ -22,6 +22,7 @@ import typer
 
 from meshwright.cli import common
 from meshwright.cli.mesh_io import load_points, write_mesh_output
+from meshwright.core import progress
 from meshwright.core.errors import FormatError, ValidationError
 
 _OUT_HELP = "Output mesh file (.ply, .obj, .glb); OUT-stem.metrics.json is written beside it."
@@ -98,6 +99,8 @@ def delaunay_command(
         raise ValidationError(f"`--plane` must be 'fit' or 'xy', got {plane!r}")
     eye = _vector(viewpoint, "--viewpoint")
     cloud = load_points(src)
+    common.check_length(max_edge, "--max-edge", cloud.points, common.unit_of(cloud))
+    common.check_length(clearance or None, "--clearance", cloud.points, common.unit_of(cloud))
     options: dict[str, Any] = {
         "plane": plane,
         "max_edge": max_edge,
@@ -107,9 +110,11 @@ def delaunay_command(
     }
     if breaklines is not None:
         lines = _load_breaklines(breaklines)
-        mesh = constrained_delaunay_25d(cloud, lines, clearance=clearance, **options)
+        with progress.status("constrained Delaunay triangulation"):
+            mesh = constrained_delaunay_25d(cloud, lines, clearance=clearance, **options)
     else:
-        mesh = delaunay_25d(cloud, **options)
+        with progress.status("Delaunay triangulation"):
+            mesh = delaunay_25d(cloud, **options)
     keys = (
         "n_points",
         "n_duplicate_points",
@@ -161,7 +166,8 @@ def grid_command(
     from meshwright.surface.grid_mesh import organised_grid_mesh
 
     grid, colors, unit = _read_grid(src)
-    mesh = organised_grid_mesh(grid, max_edge=max_edge, colors=colors, unit=unit)
+    with progress.status("grid meshing"):
+        mesh = organised_grid_mesh(grid, max_edge=max_edge, colors=colors, unit=unit)
     metrics: dict[str, Any] = {
         "grid_shape": list(mesh.meta["grid_shape"]),
         "n_valid_cells": mesh.meta["n_valid_cells"],

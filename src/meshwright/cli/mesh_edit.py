@@ -16,6 +16,7 @@ import typer
 
 from meshwright.cli import common
 from meshwright.cli.mesh_io import load_mesh, write_mesh_output
+from meshwright.core import progress
 from meshwright.core.errors import ValidationError
 
 _IN_HELP = "Input triangle mesh file (PLY, OBJ, glTF, ...)."
@@ -50,12 +51,16 @@ def fill_holes_command(
     from meshwright.surface.holes import fill_holes
 
     mesh = load_mesh(src)
-    result, report = fill_holes(
-        mesh,
-        max_hole_edges=max_hole_edges,
-        max_hole_diameter=max_hole_diameter,
-        keep_outer_border=not fill_border,
+    common.check_length(
+        max_hole_diameter, "--max-hole-diameter", mesh.vertices, common.unit_of(mesh)
     )
+    with progress.status("filling holes"):
+        result, report = fill_holes(
+            mesh,
+            max_hole_edges=max_hole_edges,
+            max_hole_diameter=max_hole_diameter,
+            keep_outer_border=not fill_border,
+        )
     typer.echo(
         f"fill-holes: {report.n_found} holes found, {report.n_filled} filled, "
         f"{report.n_left} left open ({report.n_borders} outer borders kept)"
@@ -101,7 +106,8 @@ def despike_command(
     from meshwright.surface.spikes import remove_spikes
 
     mesh = load_mesh(src)
-    result, report = remove_spikes(mesh, threshold=threshold, iterations=iterations)
+    with progress.status("removing spikes"):
+        result, report = remove_spikes(mesh, threshold=threshold, iterations=iterations)
     typer.echo(
         f"despike: {report.n_fixed} of {mesh.n_vertices} vertices moved back "
         f"(threshold {report.threshold:.3g}, {report.passes} passes)"
@@ -138,14 +144,16 @@ def smooth_command(
     if weights not in ("uniform", "cotangent"):
         raise ValidationError(f"`--weights` must be uniform or cotangent, got {weights!r}")
     mesh = load_mesh(src)
-    result, report = smooth_mesh(
-        mesh,
-        method=method,  # type: ignore[arg-type]
-        iterations=iterations,
-        weights=weights,  # type: ignore[arg-type]
-        max_deviation=max_deviation,
-        fix_boundary=fix_boundary,
-    )
+    common.check_length(max_deviation, "--max-deviation", mesh.vertices, common.unit_of(mesh))
+    with progress.status("smoothing"):
+        result, report = smooth_mesh(
+            mesh,
+            method=method,  # type: ignore[arg-type]
+            iterations=iterations,
+            weights=weights,  # type: ignore[arg-type]
+            max_deviation=max_deviation,
+            fix_boundary=fix_boundary,
+        )
     summary = report.to_dict()
     typer.echo(
         f"smooth ({method}, {iterations} iterations): max displacement "
@@ -177,13 +185,15 @@ def decimate_command(
     if (target_faces is None) == (ratio is None):
         raise ValidationError("give exactly one of `--target-faces` and `--ratio`")
     mesh = load_mesh(src)
-    result, report = decimate(
-        mesh, target_faces=target_faces, ratio=ratio, preserve_border=preserve_border
-    )
-    unit = mesh.unit or "mesh unit"
+    with progress.status("decimating"):
+        result, report = decimate(
+            mesh, target_faces=target_faces, ratio=ratio, preserve_border=preserve_border
+        )
+    unit = common.unit_of(mesh)
     typer.echo(
         f"decimate: {report.n_faces_in} -> {report.n_faces_out} faces; deviation rms "
-        f"{report.deviation['rms']:.6g}, max {report.hausdorff:.6g} {unit}"
+        f"{common.length_text(report.deviation['rms'], unit)}, max (Hausdorff) "
+        f"{common.length_text(report.hausdorff, unit)}"
     )
     write_mesh_output(result, out, "decimate", {"unit": mesh.unit, **report.to_dict()})
 

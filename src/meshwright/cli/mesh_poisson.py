@@ -17,6 +17,7 @@ import typer
 
 from meshwright.cli import common
 from meshwright.cli.mesh_io import load_points, parse_floats, write_mesh_output
+from meshwright.core import progress
 from meshwright.core.errors import ValidationError
 
 
@@ -83,14 +84,16 @@ def poisson_command(
         raise ValidationError(f"`--trim` must be one of {', '.join(TRIM_MODES)}, got {trim!r}")
     vp = None if viewpoint is None else parse_floats(viewpoint, "--viewpoint", 3)
     cloud = load_points(src, face_normals=True)
-    mesh, info = poisson_mesh(
-        cloud,
-        depth=depth,
-        trim=trim,  # type: ignore[arg-type]
-        density_drop=density_drop,
-        max_distance=max_distance,
-        viewpoint=vp,
-    )
+    common.check_length(max_distance, "--max-distance", cloud.points, common.unit_of(cloud))
+    with progress.status("Poisson reconstruction"):
+        mesh, info = poisson_mesh(
+            cloud,
+            depth=depth,
+            trim=trim,  # type: ignore[arg-type]
+            density_drop=density_drop,
+            max_distance=max_distance,
+            viewpoint=vp,
+        )
     unit = cloud.unit
     typer.echo(
         f"poisson depth {depth}: {info.n_points} points -> {info.n_faces_raw} faces, trimmed "
@@ -122,7 +125,10 @@ def bpa_command(
     r = None if radii is None else parse_floats(radii, "--radii")
     vp = None if viewpoint is None else parse_floats(viewpoint, "--viewpoint", 3)
     cloud = load_points(src, face_normals=True)
-    mesh = ball_pivoting_mesh(cloud, radii=r, viewpoint=vp)
+    for radius in r or []:
+        common.check_length(radius, "--radii", cloud.points, common.unit_of(cloud))
+    with progress.status("ball pivoting"):
+        mesh = ball_pivoting_mesh(cloud, radii=r, viewpoint=vp)
     stats = dict(mesh.meta["ball_pivoting"])
     typer.echo(
         f"bpa: {len(cloud)} points -> {mesh.n_faces} faces; {stats['n_boundary_edges']} "
