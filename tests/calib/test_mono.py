@@ -16,9 +16,12 @@ from meshwright.calib.mono import (
     CalibrationResult,
     calibrate_camera,
     calibrate_detections,
+    coverage_grid,
     flags_value,
+    majority_image_size,
     parse_calibration_flags,
 )
+from meshwright.core import progress
 from meshwright.core.camera import Camera
 from meshwright.core.errors import (
     FormatError,
@@ -206,8 +209,10 @@ def test_metrics_round_trip_through_metrics_json(opencv_left, tmp_path: Path) ->
     assert cal["n_views"] == {
         "used": len(result.views),
         "rejected": len(result.rejected),
+        "skipped": 0,
         "total": 13,
     }
+    assert cal["skipped"] == [] and 0.5 < cal["coverage"]["share"] <= 1.0
     assert cal["board"] == {
         "kind": "chessboard",
         "pattern": "9x6",
@@ -414,10 +419,59 @@ def test_bad_pattern_and_options_are_clear_errors(data_dir: Path) -> None:
         calibrate_camera(paths, flags="rational-model")
 
 
-def test_images_of_different_sizes_are_refused(opencv_left) -> None:
+def test_an_image_of_another_size_is_skipped_with_a_warning(opencv_left) -> None:
+    progress.reset_warnings()
     odd = PatternDetection("small.jpg", (320, 240), np.asarray(opencv_left[0].points) / 2)
-    with pytest.raises(ValidationError, match=r"same size.*small.jpg 320x240"):
-        calibrate_detections([*opencv_left[:3], odd], BOARD_9x6)
+    result = calibrate_detections([*opencv_left[:5], odd, *opencv_left[5:]], BOARD_9x6)
+    plain = calibrate_detections(opencv_left, BOARD_9x6)
+    assert result.rms == pytest.approx(plain.rms, rel=1e-9)
+    np.testing.assert_allclose(result.camera.K, plain.camera.K, rtol=1e-9)
+    assert [r.name for r in result.skipped] == ["small.jpg"]
+    assert "320x240" in result.skipped[0].reason and "640x480" in result.skipped[0].reason
+    assert "small.jpg" not in result.used and len(result.views) == 13
+    (warning,) = progress.collected_warnings()
+    assert "skipped 1 image(s)" in warning and "small.jpg 320x240" in warning
+    m = result.metrics()
+    assert m["n_views"] == {"used": 13, "rejected": 0, "skipped": 1, "total": 14}
+    assert m["skipped"][0]["name"] == "small.jpg"
+    assert "skipped small.jpg" in result.summary()
+
+
+def test_strict_refuses_images_of_another_size(opencv_left) -> None:
+    odd = PatternDetection("small.jpg", (320, 240), np.asarray(opencv_left[0].points) / 2)
+    with pytest.raises(ValidationError, match=r"same size.*small.jpg 320x240.*--strict"):
+        calibrate_detections([*opencv_left[:3], odd], BOARD_9x6, strict=True)
     with pytest.raises(ValidationError, match="initial"):
         small = Camera(320, 240, [[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]])
         calibrate_detections(opencv_left, BOARD_9x6, initial=small)
+
+
+def test_no_majority_size_is_an_error(opencv_left) -> None:
+    a = PatternDetection("a.jpg", (320, 240), np.asarray(opencv_left[0].points) / 2)
+    b = PatternDetection("b.jpg", (800, 600), None, reason="not found")
+    c = PatternDetection("c.jpg", (800, 600), np.asarray(opencv_left[1].points))
+    with pytest.raises(ValidationError, match=r"none is shared by most"):
+        calibrate_detections([opencv_left[0], c], BOARD_9x6)
+    with pytest.raises(ValidationError, match=r"3 sizes"):
+        majority_image_size([opencv_left[0], a, c])
+    # a tie in image count is broken by where the board was found
+    assert majority_image_size([*opencv_left[:2], b, c]) == (640, 480)
+    assert majority_image_size([opencv_left[0], b, c]) == (800, 600)
+
+
+def test_real_set_with_a_stray_image_of_another_size(data_dir: Path) -> None:
+    """OpenCV's folder holds left.jpg (612x459, a scene, no board) beside the 640x480 views."""
+    paths = sorted((data_dir / OPENCV_SET).glob("left*.jpg"))
+    assert paths[0].name == "left.jpg"
+    result = calibrate_camera(paths, flags="fix-aspect-ratio")
+    assert [r.name for r in result.skipped] == ["left.jpg"] and not result.rejected
+    assert result.rms == pytest.approx(0.178, abs=0.0005)
+    with pytest.raises(ValidationError, match=r"left.jpg 612x459"):
+        calibrate_camera(paths, flags="fix-aspect-ratio", strict=True)
+
+
+def test_coverage_grid_marks_the_cells_with_points() -> None:
+    cells = coverage_grid([np.array([[0.0, 0.0], [639.0, 479.0]]), np.array([[320.0, 10.0]])],
+                          (640, 480))  # fmt: skip
+    assert cells.shape == (6, 8) and cells.sum() == 3
+    assert cells[0, 0] and cells[5, 7] and cells[0, 4]

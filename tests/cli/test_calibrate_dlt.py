@@ -56,7 +56,8 @@ def test_dlt_command_writes_cameras_and_metrics(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     assert "DLT calibration of 5 images from 30 control points (refined)" in res.output
     assert "cam4: RMS" in res.output and "worst points:" in res.output
-    assert "iteration 2.16:" in res.output and "converged" in res.output
+    assert "iterative DLT (control points re-intersected):" in res.output
+    assert "converged" in res.output and "2.16" not in res.output
     cams, unit = read_cameras_and_unit(tmp_path / "out" / "cams.json")
     assert unit == "m" and [c.name for c in cams] == [f"cam{i}" for i in range(5)]
     for got, true in zip(cams, scene_cameras(dist=DISTORTION), strict=True):
@@ -86,7 +87,7 @@ def test_linear_only_with_sizes_from_images(tmp_path: Path) -> None:
         catch_exceptions=False,
     )
     assert res.exit_code == 0, res.output
-    assert "(linear)" in res.output and "iteration 2.16" not in res.output
+    assert "(linear)" in res.output and "iterative DLT" not in res.output
     cams, _ = read_cameras_and_unit(tmp_path / "out" / "cams.json")
     for got, true in zip(cams, scene_cameras(), strict=True):
         np.testing.assert_allclose(got.K, true.K, atol=1e-6)

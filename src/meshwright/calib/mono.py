@@ -9,6 +9,9 @@ standard deviations (sigma0 * sqrt(diag((J^T J)^-1)), sigma0^2 = residual sum of
 
 What is ours (OpenCV leaves it to the caller):
 
+- Images whose size differs from that of most images (a stray photo among the board views)
+  are skipped with a warning naming them, or refused with ``strict``; they are listed in the
+  result's ``skipped``.
 - Bad views are rejected automatically, each with its reason: the board was not found, or the
   view's RMS exceeds ``reject_factor`` x the median per-view RMS or an absolute ``max_rms``.
   The worst offending view is dropped and the camera recalibrated, one view at a time, until no
@@ -17,6 +20,9 @@ What is ours (OpenCV leaves it to the caller):
   the result's numbers are the ones the rest of meshwright will see.
 - The OpenCV flags are named (``fix-aspect-ratio``, ``zero-tangent``, ...); the flags of
   distortion models that ``Camera`` cannot hold (rational, thin prism, tilted) are refused.
+- How much of the image the board covered: the share of the cells of an 8 x 6 grid over the
+  image that hold a detected corner (:func:`coverage_grid`); distortion is only determined
+  where the board was.
 - With ``fix-aspect-ratio`` OpenCV estimates fy only and reports sigma_fx = 0; since
   fx = a fy with the fixed ratio a, sigma_fx = a sigma_fy is reported instead.
 
@@ -27,6 +33,7 @@ References: Z. Zhang, "A flexible new technique for camera calibration", IEEE TP
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -38,6 +45,7 @@ from meshwright.calib.board import CalibrationBoard, PatternDetection, detect_pa
 from meshwright.core.camera import DISTORTION_NAMES, Camera
 from meshwright.core.checks import check_positive, frozen
 from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
+from meshwright.core.progress import status, warn
 from meshwright.core.transform import RigidTransform
 from meshwright.report.metrics import quantity
 
@@ -71,6 +79,9 @@ UNSUPPORTED_FLAGS = (
 
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", *DISTORTION_NAMES)
 """Names of the estimated intrinsic parameters, in OpenCV's order."""
+
+COVERAGE_GRID = (8, 6)
+"""(columns, rows) of the grid over the image whose cells :func:`coverage_grid` marks."""
 
 _FIXED_BY_FLAG = {
     "fix-principal-point": ("cx", "cy"),
@@ -170,6 +181,11 @@ class CalibrationView:
         for attr in ("rotation_std", "translation_std", "image_points", "residuals"):
             object.__setattr__(self, attr, frozen(np.asarray(getattr(self, attr), np.float64)))
 
+    @property
+    def max_error(self) -> float:
+        """Largest residual length of the view, px."""
+        return float(np.max(np.linalg.norm(self.residuals, axis=1)))
+
 
 @dataclass(frozen=True)
 class RejectedView:
@@ -202,6 +218,8 @@ class CalibrationResult:
         sigma0: a-posteriori standard deviation of one image coordinate, px
             (sqrt(v'v / (observations - parameters))).
         n_parameters: number of estimated parameters (intrinsics + 6 per view).
+        skipped: images left out before calibrating because their size differs from that
+            of most images (reason names both sizes).
     """
 
     camera: Camera
@@ -213,6 +231,7 @@ class CalibrationResult:
     flags: tuple[str, ...]
     sigma0: float
     n_parameters: int
+    skipped: tuple[RejectedView, ...] = ()
 
     @property
     def per_view_rms(self) -> np.ndarray:
@@ -239,6 +258,12 @@ class CalibrationResult:
                     names.append(p)
         return tuple(n for n in INTRINSIC_NAMES if n in names)
 
+    @property
+    def coverage(self) -> np.ndarray:
+        """(rows, cols) bool cells of :data:`COVERAGE_GRID` holding a corner of a used view."""
+        cam = self.camera
+        return coverage_grid([v.image_points for v in self.views], (cam.width, cam.height))
+
     def metrics(self) -> dict[str, Any]:
         """The calibration's numbers for ``metrics.json`` (quantities with units)."""
         cam = self.camera
@@ -256,7 +281,12 @@ class CalibrationResult:
             "n_views": {
                 "used": len(self.views),
                 "rejected": len(self.rejected),
-                "total": len(self.views) + len(self.rejected),
+                "skipped": len(self.skipped),
+                "total": len(self.views) + len(self.rejected) + len(self.skipped),
+            },
+            "coverage": {
+                "share": float(self.coverage.mean()),
+                "grid": f"{COVERAGE_GRID[0]}x{COVERAGE_GRID[1]}",
             },
             "intrinsics": {k: quantity(v, "px") for k, v in intr.items()},
             "distortion": dict(zip(DISTORTION_NAMES, cam.dist.tolist(), strict=True)),
@@ -266,6 +296,7 @@ class CalibrationResult:
                 {
                     "name": v.name,
                     "rms": quantity(v.rms, "px"),
+                    "max_error": quantity(v.max_error, "px"),
                     "distance": quantity(float(np.linalg.norm(v.pose.t)), "m"),
                 }
                 for v in self.views
@@ -274,6 +305,7 @@ class CalibrationResult:
                 {"name": r.name, "reason": r.reason, "rms": quantity(r.rms, "px")}
                 for r in self.rejected
             ],
+            "skipped": [{"name": r.name, "reason": r.reason} for r in self.skipped],
         }
 
     def summary(self, *, worst: int = 3) -> str:
@@ -287,7 +319,11 @@ class CalibrationResult:
             "distortion: "
             + " ".join(f"{n}={v:.5g}" for n, v in zip(DISTORTION_NAMES, cam.dist, strict=True)),
             f"RMS {self.rms:.4f} px over {len(self.views)} views "
-            f"({len(self.rejected)} rejected), sigma0 {self.sigma0:.4f} px",
+            f"({len(self.rejected)} rejected"
+            + (f", {len(self.skipped)} skipped" if self.skipped else "")
+            + f"), sigma0 {self.sigma0:.4f} px",
+            f"board coverage {self.coverage.mean():.0%} of the image "
+            f"({COVERAGE_GRID[0]}x{COVERAGE_GRID[1]} cells)",
         ]
         order = np.argsort(-self.per_view_rms)[:worst]
         lines.append(
@@ -295,7 +331,33 @@ class CalibrationResult:
             + ", ".join(f"{self.views[i].name} {self.views[i].rms:.3f} px" for i in order)
         )
         lines.extend(f"rejected {r.name}: {r.reason}" for r in self.rejected)
+        lines.extend(f"skipped {r.name}: {r.reason}" for r in self.skipped)
         return "\n".join(lines)
+
+
+def coverage_grid(
+    points: Sequence[np.ndarray], image_size: tuple[int, int], grid: tuple[int, int] = COVERAGE_GRID
+) -> np.ndarray:
+    """Which cells of a ``grid`` (cols, rows) over the image hold at least one of ``points``.
+
+    Args:
+        points: (n, 2) pixel positions per view.
+        image_size: (width, height) px.
+        grid: (columns, rows) of equal cells.
+
+    Returns:
+        (rows, cols) bool; its mean is the share of the image the board reached.
+    """
+    cols, rows = grid
+    w, h = image_size
+    out = np.zeros((rows, cols), dtype=bool)
+    for pts in points:
+        p = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+        p = p[np.all(np.isfinite(p), axis=1)]
+        i = np.clip(np.floor(p[:, 0] / w * cols), 0, cols - 1).astype(np.int64)
+        j = np.clip(np.floor(p[:, 1] / h * rows), 0, rows - 1).astype(np.int64)
+        out[j, i] = True
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -443,6 +505,81 @@ def _check_options(
     return tuple(names)
 
 
+def _size_text(size: tuple[int, int]) -> str:
+    return f"{size[0]}x{size[1]}"
+
+
+def majority_image_size(detections: Sequence[PatternDetection], label: str = "") -> tuple[int, int]:
+    """The (width, height) most of the images have (ties: the one more boards were found in).
+
+    Raises:
+        ValidationError: no size is shared by more images (or boards) than every other one,
+            so the odd ones cannot be told apart.
+    """
+    counts = Counter(d.image_size for d in detections)
+    found = Counter(d.image_size for d in detections if d.found)
+    ranked = sorted(counts, key=lambda size: (counts[size], found[size]), reverse=True)
+    if len(ranked) > 1 and (counts[ranked[0]], found[ranked[0]]) == (
+        counts[ranked[1]],
+        found[ranked[1]],
+    ):
+        listing = ", ".join(f"{_size_text(s)} ({counts[s]} images)" for s in ranked)
+        raise ValidationError(
+            f"{label}the calibration images have {len(ranked)} sizes and none is shared by "
+            f"most of them: {listing}; give the images of one camera at one resolution"
+        )
+    return ranked[0]
+
+
+def odd_size_text(odd: Sequence[PatternDetection]) -> str:
+    """``left.jpg 612x459`` listing of images (at most 12 named)."""
+    shown = ", ".join(f"{d.name} {_size_text(d.image_size)}" for d in odd[:12])
+    return shown + (f", ... ({len(odd)} in all)" if len(odd) > 12 else "")
+
+
+def drop_odd_sizes(
+    detections: Sequence[PatternDetection], *, strict: bool = False, label: str = ""
+) -> tuple[list[PatternDetection], tuple[int, int], tuple[RejectedView, ...]]:
+    """Leave out the images whose size differs from that of most images.
+
+    Args:
+        detections: one per image.
+        strict: refuse odd sizes (ValidationError) instead of skipping them.
+        label: prefix of messages (``"left camera: "``).
+
+    Returns:
+        (kept detections, their common (width, height), skipped images with the reason);
+        a warning names the skipped images.
+
+    Raises:
+        ValidationError: odd sizes with ``strict``, or no size shared by most images.
+    """
+    size = majority_image_size(detections, label)
+    odd = [d for d in detections if d.image_size != size]
+    if not odd:
+        return list(detections), size, ()
+    kept = [d for d in detections if d.image_size == size]
+    if strict:
+        raise ValidationError(
+            f"{label}all calibration images must have the same size, but {len(odd)} of "
+            f"{len(detections)} differ from the others' {_size_text(size)} px: "
+            f"{odd_size_text(odd)} (refused by --strict; without it they are skipped)"
+        )
+    warn(
+        f"{label}skipped {len(odd)} image(s) whose size differs from the other {len(kept)} "
+        f"images' {_size_text(size)} px: {odd_size_text(odd)}"
+    )
+    skipped = tuple(
+        RejectedView(
+            d.name,
+            f"image size {_size_text(d.image_size)} px differs from the other images' "
+            f"{_size_text(size)} px",
+        )
+        for d in odd
+    )
+    return kept, size, skipped
+
+
 def image_size_of(detections: Sequence[PatternDetection], label: str = "") -> tuple[int, int]:
     """The common (width, height) of the detections' images; differing sizes are an error."""
     sizes = {d.image_size for d in detections}
@@ -500,6 +637,7 @@ def calibrate_detections(
     min_views: int = 3,
     initial: Camera | None = None,
     label: str = "",
+    strict: bool = False,
 ) -> CalibrationResult:
     """Calibrate a camera from board detections (see :func:`calibrate_camera`).
 
@@ -507,14 +645,15 @@ def calibrate_detections(
         detections: one PatternDetection per image (found or not), e.g. from
             :func:`meshwright.calib.board.detect_patterns`.
         board: the board they were found with.
-        flags, reject_factor, max_rms, min_views, initial: see :func:`calibrate_camera`.
+        flags, reject_factor, max_rms, min_views, initial, strict: see
+            :func:`calibrate_camera`.
         label: prefix of error messages (``"left camera: "``).
 
     Raises:
         TooFewPointsError: the board found in no image (naming them), or fewer than
             ``min_views`` usable views (naming the rejected ones and why).
         DegenerateGeometryError: OpenCV failed or gave an impossible camera.
-        ValidationError: bad options, images of different sizes.
+        ValidationError: bad options, images of odd sizes with ``strict``.
     """
     names = _check_options(flags, initial, reject_factor, max_rms, min_views)
     dets = list(detections)
@@ -529,7 +668,7 @@ def calibrate_detections(
             raise ValidationError(
                 f"{label}{d.name}: {len(d.points)} points for a board of {board.n_points}"
             )
-    size = image_size_of(dets, label)
+    dets, size, skipped = drop_odd_sizes(dets, strict=strict, label=label)
     if initial is not None and (initial.width, initial.height) != size:
         raise ValidationError(
             f"{label}`initial` camera is {initial.width}x{initial.height}, the images are "
@@ -540,28 +679,30 @@ def calibrate_detections(
     if not used:
         raise not_found_error(dets, board, label)
     obj = np.asarray(board.object_points())
-    while True:
-        if len(used) < min_views:
-            listing = "; ".join(f"{r.name}: {r.reason}" for r in rejected)
-            raise TooFewPointsError(
-                f"{label}only {len(used)} usable view(s) of {len(dets)} "
-                f"({', '.join(d.name for d in used) or 'none'}); calibration needs at least "
-                f"{min_views}" + (f". Rejected: {listing}" if listing else "")
+    with status(f"{label}calibrating the camera (Zhang's method) from {len(used)} views"):
+        while True:
+            if len(used) < min_views:
+                listing = "; ".join(f"{r.name}: {r.reason}" for r in (*rejected, *skipped))
+                raise TooFewPointsError(
+                    f"{label}only {len(used)} usable view(s) of {len(dets) + len(skipped)} "
+                    f"({', '.join(d.name for d in used) or 'none'}); calibration needs at least "
+                    f"{min_views}" + (f". Rejected: {listing}" if listing else "")
+                )
+            fit = _fit_camera(
+                [obj] * len(used),
+                [d.points for d in used if d.points is not None],
+                size,
+                flags=names,
+                initial=initial,
+                label=label,
             )
-        fit = _fit_camera(
-            [obj] * len(used),
-            [d.points for d in used if d.points is not None],
-            size,
-            flags=names,
-            initial=initial,
-            label=label,
-        )
-        verdict = rejection_reason(fit.per_view_rms, reject_factor, max_rms)
-        if verdict is None:
-            break
-        worst, reason = verdict
-        rejected.append(RejectedView(used[worst].name, reason, float(fit.per_view_rms[worst])))
-        del used[worst]
+            verdict = rejection_reason(fit.per_view_rms, reject_factor, max_rms)
+            if verdict is None:
+                break
+            worst, reason = verdict
+            rms = float(fit.per_view_rms[worst])
+            rejected.append(RejectedView(used[worst].name, reason, rms))
+            del used[worst]
     views = tuple(
         CalibrationView(
             name=d.name,
@@ -585,6 +726,7 @@ def calibrate_detections(
         flags=names,
         sigma0=fit.sigma0,
         n_parameters=fit.n_parameters,
+        skipped=skipped,
     )
 
 
@@ -602,12 +744,14 @@ def calibrate_camera(
     detector: str = "auto",
     subpix_window: int | None = None,
     names: Sequence[str] | None = None,
+    strict: bool = False,
 ) -> CalibrationResult:
     """Calibrate one camera from images of a chessboard or circle grid.
 
     Args:
-        images_or_paths: image files (str / PathLike) or (h, w[, 3]) uint8 arrays, all of one
-            size.
+        images_or_paths: image files (str / PathLike) or (h, w[, 3]) uint8 arrays, of one
+            size; images of another size than most are skipped with a warning (see
+            ``strict``).
         pattern: (cols, rows) or ``"9x6"``: inner corners of a chessboard (a board of 10 x 7
             squares is 9x6), or circles per row and column of a grid.
         square: square side or circle spacing, metres (the poses come out in this unit).
@@ -625,10 +769,12 @@ def calibrate_camera(
         subpix_window: fixed ``cornerSubPix`` half-window, px; None adapts it to the corner
             spacing (see :mod:`meshwright.calib.board`).
         names: one name per image (default: file names, or ``view<i>``).
+        strict: refuse images whose size differs from that of most images
+            (ValidationError) instead of skipping them with a warning.
 
     Returns:
         CalibrationResult: the Camera (K in px, distortion, image size), RMS, per-view RMS and
-        poses, parameter standard deviations, rejected views with reasons.
+        poses, parameter standard deviations, rejected views with reasons, skipped images.
 
     Raises:
         FormatError: an image file is missing or unreadable (naming it).
@@ -655,4 +801,5 @@ def calibrate_camera(
         max_rms=max_rms,
         min_views=min_views,
         initial=initial,
+        strict=strict,
     )

@@ -25,6 +25,10 @@ The detectors may number a grid from any of its symmetric corners (see
 :mod:`meshwright.calib.board`); where a pair's two numberings disagree (a board turned by about
 90 deg), the right image's points are renumbered to agree with the rig implied by the other
 pairs before stereoCalibrate runs, and the result lists those images in ``renumbered``.
+
+A pair where either image's size differs from that of most of its camera's images (a stray
+photo) is dropped with a warning naming it, or refused with ``strict``; the result lists the
+dropped pairs in ``skipped``.
 """
 
 from __future__ import annotations
@@ -52,13 +56,15 @@ from meshwright.calib.mono import (
     _check_options,
     calibrate_detections,
     flags_value,
-    image_size_of,
+    majority_image_size,
+    odd_size_text,
     parse_calibration_flags,
     rejection_reason,
 )
 from meshwright.core.camera import Camera
 from meshwright.core.checks import frozen
 from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
+from meshwright.core.progress import status, warn
 from meshwright.core.transform import RigidTransform
 from meshwright.report.metrics import quantity
 
@@ -73,6 +79,8 @@ class StereoPairView:
         rms: RMS over both, px.
         pose: board to left camera, ``x_l = R x_b + t`` (metres).
         residuals_left, residuals_right: (n, 2) float64 projected minus detected, px.
+        points_left, points_right: (n, 2) float64 detected points, px, in the order of the
+            residuals (the right ones as renumbered), or None where not given.
     """
 
     left_name: str
@@ -83,10 +91,14 @@ class StereoPairView:
     pose: RigidTransform
     residuals_left: np.ndarray
     residuals_right: np.ndarray
+    points_left: np.ndarray | None = None
+    points_right: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for attr in ("residuals_left", "residuals_right"):
-            object.__setattr__(self, attr, frozen(np.asarray(getattr(self, attr), np.float64)))
+        for attr in ("residuals_left", "residuals_right", "points_left", "points_right"):
+            value = getattr(self, attr)
+            if value is not None:
+                object.__setattr__(self, attr, frozen(np.asarray(value, np.float64)))
 
     @property
     def name(self) -> str:
@@ -116,6 +128,8 @@ class StereoCalibrationResult:
         flags: the canonical flag names used.
         renumbered: right images whose point numbering was changed to match the left one
             (a board turned by about 90 deg; see the module docstring).
+        skipped: pairs dropped before calibrating because an image's size differs from that
+            of most of its camera's images.
     """
 
     left_camera: Camera
@@ -134,6 +148,7 @@ class StereoCalibrationResult:
     refine_intrinsics: bool
     flags: tuple[str, ...]
     renumbered: tuple[str, ...] = ()
+    skipped: tuple[RejectedView, ...] = ()
 
     def __post_init__(self) -> None:
         for attr in ("R", "T", "E", "F", "covariance"):
@@ -217,7 +232,8 @@ class StereoCalibrationResult:
                 "n_pairs": {
                     "used": len(self.pairs),
                     "rejected": len(self.rejected),
-                    "total": len(self.pairs) + len(self.rejected),
+                    "skipped": len(self.skipped),
+                    "total": len(self.pairs) + len(self.rejected) + len(self.skipped),
                 },
                 "pairs": [
                     {
@@ -232,6 +248,7 @@ class StereoCalibrationResult:
                     {"name": r.name, "reason": r.reason, "rms": quantity(r.rms, "px")}
                     for r in self.rejected
                 ],
+                "skipped": [{"name": r.name, "reason": r.reason} for r in self.skipped],
             },
         }
 
@@ -243,7 +260,9 @@ class StereoCalibrationResult:
             f"{self.rotation_angle:.3f} deg",
             f"T = {np.array2string(self.T, precision=5)} m",
             f"stereo RMS {self.rms:.4f} px over {len(self.pairs)} pairs "
-            f"({len(self.rejected)} rejected), sigma0 {self.sigma0:.4f} px",
+            f"({len(self.rejected)} rejected"
+            + (f", {len(self.skipped)} skipped" if self.skipped else "")
+            + f"), sigma0 {self.sigma0:.4f} px",
         ]
         for side, cam in (("left", self.left_camera), ("right", self.right_camera)):
             lines.append(
@@ -256,6 +275,7 @@ class StereoCalibrationResult:
             + ", ".join(f"{self.pairs[i].name} {self.pairs[i].rms:.3f} px" for i in order)
         )
         lines.extend(f"rejected {r.name}: {r.reason}" for r in self.rejected)
+        lines.extend(f"skipped {r.name}: {r.reason}" for r in self.skipped)
         return "\n".join(lines)
 
 
@@ -457,6 +477,7 @@ def calibrate_stereo_detections(
     max_rms: float | None = None,
     min_views: int = 3,
     refine_intrinsics: bool = False,
+    strict: bool = False,
 ) -> StereoCalibrationResult:
     """Calibrate a stereo rig from paired board detections (see :func:`calibrate_stereo`).
 
@@ -464,11 +485,12 @@ def calibrate_stereo_detections(
         left, right: one PatternDetection per image, ``left[i]`` and ``right[i]`` taken at
             the same board pose.
         board: the board.
-        flags, reject_factor, max_rms, min_views, refine_intrinsics: see
+        flags, reject_factor, max_rms, min_views, refine_intrinsics, strict: see
             :func:`calibrate_stereo`.
 
     Raises:
-        ValidationError: lists of different lengths, images of different sizes, bad options.
+        ValidationError: lists of different lengths, cameras of different image sizes, odd
+            image sizes with ``strict``, bad options.
         TooFewPointsError: fewer than ``min_views`` pairs with the board in both images.
         DegenerateGeometryError: OpenCV failed or the result is impossible.
     """
@@ -492,11 +514,7 @@ def calibrate_stereo_detections(
         )
     if not lefts:
         raise ValidationError("no stereo image pairs given")
-    size = image_size_of(lefts, "left camera: ")
-    if image_size_of(rights, "right camera: ") != size:
-        raise ValidationError(
-            f"left and right images differ in size: {size} and {rights[0].image_size}"
-        )
+    lefts, rights, size, skipped = _drop_odd_pairs(lefts, rights, strict)
     mono_flags = tuple(f for f in names if f != "same-focal-length")
     mono_l, mono_r = (
         calibrate_detections(
@@ -507,6 +525,7 @@ def calibrate_stereo_detections(
             max_rms=max_rms,
             min_views=min_views,
             label=f"{side} camera: ",
+            strict=strict,
         )
         for dets, side in ((lefts, "left"), (rights, "right"))
     )
@@ -527,32 +546,33 @@ def calibrate_stereo_detections(
     if not refine_intrinsics:
         value &= ~cv2.CALIB_FIX_ASPECT_RATIO & ~cv2.CALIB_FIX_PRINCIPAL_POINT
     obj = np.asarray(board.object_points())
-    while True:
-        if len(candidates) < min_views:
-            listing = "; ".join(f"{r.name}: {r.reason}" for r in rejected)
-            raise TooFewPointsError(
-                f"only {len(candidates)} usable stereo pair(s) of {len(lefts)}; stereo "
-                f"calibration needs at least {min_views}"
-                + (f". Rejected: {listing}" if listing else "")
+    with status(f"stereo calibration (R, T) from {len(candidates)} pairs"):
+        while True:
+            if len(candidates) < min_views:
+                listing = "; ".join(f"{r.name}: {r.reason}" for r in (*rejected, *skipped))
+                raise TooFewPointsError(
+                    f"only {len(candidates)} usable stereo pair(s) of "
+                    f"{len(lefts) + len(skipped)}; stereo calibration needs at least "
+                    f"{min_views}" + (f". Rejected: {listing}" if listing else "")
+                )
+            fit = _stereo_fit(
+                obj,
+                [np.asarray(dl.points) for dl, _ in candidates],
+                [np.asarray(dr.points) for _, dr in candidates],
+                mono_l.camera,
+                mono_r.camera,
+                size,
+                value,
             )
-        fit = _stereo_fit(
-            obj,
-            [np.asarray(dl.points) for dl, _ in candidates],
-            [np.asarray(dr.points) for _, dr in candidates],
-            mono_l.camera,
-            mono_r.camera,
-            size,
-            value,
-        )
-        verdict = rejection_reason(fit.per_pair[:, 2], reject_factor, max_rms)
-        if verdict is None:
-            break
-        worst, reason = verdict
-        dl, dr = candidates[worst]
-        rejected.append(
-            RejectedView(f"{dl.name} | {dr.name}", reason, float(fit.per_pair[worst, 2]))
-        )
-        del candidates[worst]
+            verdict = rejection_reason(fit.per_pair[:, 2], reject_factor, max_rms)
+            if verdict is None:
+                break
+            worst, reason = verdict
+            dl, dr = candidates[worst]
+            rejected.append(
+                RejectedView(f"{dl.name} | {dr.name}", reason, float(fit.per_pair[worst, 2]))
+            )
+            del candidates[worst]
     mono_rms = max(mono_l.rms, mono_r.rms)
     if fit.rms > _MAX_RMS_RATIO * mono_rms:
         raise DegenerateGeometryError(
@@ -589,6 +609,8 @@ def calibrate_stereo_detections(
             pose=RigidTransform(cv2.Rodrigues(fit.rvecs[i])[0], fit.tvecs[i]),
             residuals_left=fit.residuals[i, 0],
             residuals_right=fit.residuals[i, 1],
+            points_left=dl.points,
+            points_right=dr.points,
         )
         for i, (dl, dr) in enumerate(candidates)
     )
@@ -609,7 +631,64 @@ def calibrate_stereo_detections(
         refine_intrinsics=bool(refine_intrinsics),
         flags=names,
         renumbered=renumbered,
+        skipped=skipped,
     )
+
+
+def _drop_odd_pairs(
+    lefts: list[PatternDetection], rights: list[PatternDetection], strict: bool
+) -> tuple[
+    list[PatternDetection], list[PatternDetection], tuple[int, int], tuple[RejectedView, ...]
+]:
+    """Drop the pairs where either image's size differs from most of its camera's images.
+
+    Returns:
+        (kept left, kept right, the common (width, height), the dropped pairs with reasons);
+        a warning names the dropped pairs.
+
+    Raises:
+        ValidationError: the cameras' common sizes differ, or odd sizes with ``strict``.
+    """
+    size = majority_image_size(lefts, "left camera: ")
+    size_r = majority_image_size(rights, "right camera: ")
+    if size_r != size:
+        raise ValidationError(
+            f"left and right images differ in size: {size[0]}x{size[1]} and "
+            f"{size_r[0]}x{size_r[1]} px"
+        )
+    odd = [d for d in (*lefts, *rights) if d.image_size != size]
+    if not odd:
+        return lefts, rights, size, ()
+    if strict:
+        raise ValidationError(
+            f"all calibration images must have the same size, but {len(odd)} of "
+            f"{len(lefts) + len(rights)} differ from the others' {size[0]}x{size[1]} px: "
+            f"{odd_size_text(odd)} (refused by --strict; without it their pairs are skipped)"
+        )
+    kept_l: list[PatternDetection] = []
+    kept_r: list[PatternDetection] = []
+    skipped: list[RejectedView] = []
+    for dl, dr in zip(lefts, rights, strict=True):
+        bad = [d for d in (dl, dr) if d.image_size != size]
+        if bad:
+            what = " and ".join(f"{d.name} is {d.image_size[0]}x{d.image_size[1]} px" for d in bad)
+            skipped.append(
+                RejectedView(
+                    f"{dl.name} | {dr.name}",
+                    f"{what}, the other images {size[0]}x{size[1]} px",
+                )
+            )
+        else:
+            kept_l.append(dl)
+            kept_r.append(dr)
+    warn(
+        f"skipped {len(skipped)} stereo pair(s) with an image whose size differs from the "
+        f"other images' {size[0]}x{size[1]} px: "
+        + "; ".join(r.name for r in skipped[:12])
+        + (f"; ... ({len(skipped)} in all)" if len(skipped) > 12 else "")
+        + f" ({odd_size_text(odd)})"
+    )
+    return kept_l, kept_r, size, tuple(skipped)
 
 
 _MAX_RMS_RATIO = 4.0
@@ -641,12 +720,14 @@ def calibrate_stereo(
     refine_intrinsics: bool = False,
     detector: str = "auto",
     subpix_window: int | None = None,
+    strict: bool = False,
 ) -> StereoCalibrationResult:
     """Calibrate a stereo rig from pairs of board images.
 
     Args:
         left, right: image files or (h, w[, 3]) uint8 arrays; ``left[i]`` and ``right[i]``
-            show the same board pose. All images of one size.
+            show the same board pose. All images of one size; a pair with an image of
+            another size than most is dropped with a warning (see ``strict``).
         pattern: (cols, rows) or ``"9x6"``: chessboard inner corners or grid circles.
         square: square side or circle spacing, metres (T and the baseline come out in it).
         board: ``"chessboard"``, ``"circles"`` or ``"acircles"``.
@@ -660,6 +741,7 @@ def calibrate_stereo(
         refine_intrinsics: let stereoCalibrate refine the intrinsics from the single-camera
             values (default: keep them fixed, OpenCV's recommendation).
         detector, subpix_window: see :func:`meshwright.calib.board.detect_pattern`.
+        strict: refuse images of odd sizes (ValidationError) instead of dropping their pairs.
 
     Returns:
         StereoCalibrationResult: left / right cameras (left = world), R, T (metres), E, F,
@@ -700,4 +782,5 @@ def calibrate_stereo(
         max_rms=max_rms,
         min_views=min_views,
         refine_intrinsics=refine_intrinsics,
+        strict=strict,
     )

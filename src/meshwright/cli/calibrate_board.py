@@ -1,20 +1,27 @@
 """``meshwright calibrate chessboard`` and ``meshwright calibrate stereo``: board calibration.
 
 The commands parse options, call :mod:`meshwright.calib.mono` / :mod:`meshwright.calib.stereo`,
-print the summary, and write the cameras file plus ``metrics.json`` beside it. ``--left`` and
+print the summary, and write the cameras file, ``OUT-stem.metrics.json`` beside it and the
+calibration report (:mod:`meshwright.report.calibration_report`) into ``OUT-stem_report/``
+(``--report DIR`` elsewhere, ``--no-report`` none). Images whose size differs from that of
+most images are skipped with a warning (``--strict`` refuses them). ``--left`` and
 ``--right`` each take any number of images (``--left a.jpg b.jpg --right c.jpg d.jpg``); click
 options take one value each, so these two are read from the command's remaining arguments.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from meshwright.cli import common
+from meshwright.core import progress
+from meshwright.core.atomic import check_writable_folder
 from meshwright.core.errors import ValidationError
+from meshwright.report.metrics import quantity
 
 _PATTERN_HELP = (
     "Board size COLSxROWS: inner corners of a chessboard (10 x 7 squares = 9x6), or circles "
@@ -37,17 +44,50 @@ _DETECTOR_HELP = (
     "classic or sb."
 )
 _WINDOW_HELP = "Fixed cornerSubPix half-window in pixels (default: adapted to the corner spacing)."
+REPORT_HELP = (
+    "Folder for the calibration report (report.html with per-view residuals, corner coverage "
+    "and residual vector pictures, intrinsics with standard deviations); default: "
+    "OUT-stem_report/ beside OUT."
+)
+NOREPORT_HELP = "Write no calibration report."
+
+
+def report_folder(out: Path, report: Path | None, no_report: bool) -> Path | None:
+    """The report folder (``--report`` or ``OUT-stem_report`` beside OUT), checked before any
+    work; None with ``--no-report``.
+
+    Raises:
+        ValidationError: both ``--report`` and ``--no-report``. OutputError: not writable.
+    """
+    if no_report:
+        if report is not None:
+            raise ValidationError("give --report DIR or --no-report, not both")
+        return None
+    folder = Path(report) if report is not None else Path(out).with_name(f"{Path(out).stem}_report")
+    check_writable_folder(folder)
+    return folder
+
+
+def command_line() -> list[str]:
+    """The command line as typed (``meshwright ...``), for the report."""
+    return ["meshwright", *sys.argv[1:]]
 
 
 def _factor(value: float) -> float | None:
     return None if value == 0 else value
 
 
-def _write_metrics(out: Path, metrics: dict[str, object], name: str) -> Path:
+def _write_metrics(out: Path, metrics: dict[str, object], name: str, report: Path | None) -> Path:
     from meshwright.report.metrics import write_metrics
 
-    record = common.command_record(name, calibration=metrics)
+    extra: dict[str, Any] = {"report": str(report / "report.html")} if report else {}
+    record = common.command_record(name, calibration=metrics, **extra)
     return write_metrics(record, common.metrics_path_for(out))
+
+
+def _wrote(out: Path, metrics: Path, report: Path | None) -> str:
+    text = f"wrote {out} and {metrics}"
+    return text + (f"; report: {report}" if report is not None else "")
 
 
 def split_left_right(args: list[str]) -> tuple[list[str], list[str]]:
@@ -81,7 +121,11 @@ def register(app: typer.Typer) -> None:
     @common.command(app, "chessboard", unit=False)
     def chessboard_command(
         images: Annotated[
-            list[Path], typer.Argument(help="Board images (PNG, JPEG, ...), all of one size.")
+            list[Path],
+            typer.Argument(
+                help="Board images (PNG, JPEG, ...) of one size; images of another size than "
+                "most are skipped."
+            ),
         ],
         out: Annotated[
             Path,
@@ -104,11 +148,20 @@ def register(app: typer.Typer) -> None:
                 "distortion (sets use-intrinsic-guess)."
             ),
         ] = None,
+        report: Annotated[Path | None, typer.Option("--report", help=REPORT_HELP)] = None,
+        no_report: Annotated[bool, typer.Option("--no-report", help=NOREPORT_HELP)] = False,
     ) -> None:
-        """Calibrate one camera from images of a chessboard or circle grid (Zhang's method)."""
+        """Calibrate one camera from images of a chessboard or circle grid (Zhang's method).
+
+        Images whose size differs from that of most images are skipped with a warning
+        (--strict refuses them). Writes the cameras file, OUT-stem.metrics.json and the
+        calibration report.
+        """
         from meshwright.calib.mono import calibrate_camera
         from meshwright.io.cameras import read_cameras, write_cameras
+        from meshwright.report.calibration_report import write_calibration_report
 
+        folder = report_folder(out, report, no_report)
         start = None
         if initial is not None:
             found = read_cameras(initial)
@@ -127,11 +180,42 @@ def register(app: typer.Typer) -> None:
             detector=detector,
             subpix_window=subpix_window,
             initial=start,
+            strict=common.STATE.strict,
         )
         write_cameras(result.camera, out, unit="m")
-        metrics = _write_metrics(out, result.metrics(), "calibrate chessboard")
+        metrics = _write_metrics(out, result.metrics(), "calibrate chessboard", folder)
+        page = None
+        if folder is not None:
+            with progress.status("writing the calibration report"):
+                page = write_calibration_report(
+                    result,
+                    folder,
+                    config={
+                        "images": [str(p) for p in images],
+                        "pattern": pattern,
+                        "square": quantity(square, "m"),
+                        "board": board,
+                        "flags": list(result.flags),
+                        "reject_factor": _factor(reject_factor),
+                        "max_rms": None if max_rms is None else quantity(max_rms, "px"),
+                        "detector": detector,
+                        "subpix_window": subpix_window,
+                        "initial": None if initial is None else str(initial),
+                        "strict": common.STATE.strict,
+                    },
+                    command=command_line(),
+                    inputs={
+                        "images": len(images),
+                        "board": result.board.describe(),
+                        "cameras file": str(out),
+                        "metrics file": str(metrics),
+                    },
+                    warnings=progress.collected_warnings(),
+                    reject_factor=_factor(reject_factor),
+                    max_rms=max_rms,
+                )
         typer.echo(result.summary())
-        typer.echo(f"wrote {out} and {metrics}")
+        typer.echo(_wrote(out, metrics, page))
 
     @common.command(
         app,
@@ -163,16 +247,22 @@ def register(app: typer.Typer) -> None:
         ] = False,
         detector: Annotated[str, typer.Option(help=_DETECTOR_HELP)] = "auto",
         subpix_window: Annotated[int | None, typer.Option(help=_WINDOW_HELP)] = None,
+        report: Annotated[Path | None, typer.Option("--report", help=REPORT_HELP)] = None,
+        no_report: Annotated[bool, typer.Option("--no-report", help=NOREPORT_HELP)] = False,
     ) -> None:
         """Calibrate a stereo rig: --left IMG... --right IMG... (pairs in the same order).
 
         --left IMG...: the left camera's board images. --right IMG...: the right camera's,
         the n-th right image taken together with the n-th left one. Prints the baseline in
-        metres and in squares.
+        metres and in squares. A pair with an image of another size than most is skipped
+        with a warning (--strict refuses it). Writes the cameras file, OUT-stem.metrics.json
+        and the calibration report.
         """
         from meshwright.calib.stereo import calibrate_stereo
         from meshwright.io.cameras import write_cameras
+        from meshwright.report.calibration_report import write_stereo_calibration_report
 
+        folder = report_folder(out, report, no_report)
         left, right = split_left_right(list(ctx.args))
         if not left or not right:
             raise ValidationError(
@@ -191,8 +281,40 @@ def register(app: typer.Typer) -> None:
             refine_intrinsics=refine_intrinsics,
             detector=detector,
             subpix_window=subpix_window,
+            strict=common.STATE.strict,
         )
         write_cameras(list(result.cameras), out, unit="m")
-        metrics = _write_metrics(out, result.metrics(), "calibrate stereo")
+        metrics = _write_metrics(out, result.metrics(), "calibrate stereo", folder)
+        page = None
+        if folder is not None:
+            with progress.status("writing the calibration report"):
+                page = write_stereo_calibration_report(
+                    result,
+                    folder,
+                    config={
+                        "left": left,
+                        "right": right,
+                        "pattern": pattern,
+                        "square": quantity(square, "m"),
+                        "board": board,
+                        "flags": list(result.flags),
+                        "reject_factor": _factor(reject_factor),
+                        "max_rms": None if max_rms is None else quantity(max_rms, "px"),
+                        "refine_intrinsics": refine_intrinsics,
+                        "detector": detector,
+                        "subpix_window": subpix_window,
+                        "strict": common.STATE.strict,
+                    },
+                    command=command_line(),
+                    inputs={
+                        "pairs": len(left),
+                        "board": result.board.describe(),
+                        "cameras file": str(out),
+                        "metrics file": str(metrics),
+                    },
+                    warnings=progress.collected_warnings(),
+                    reject_factor=_factor(reject_factor),
+                    max_rms=max_rms,
+                )
         typer.echo(result.summary())
-        typer.echo(f"wrote {out} and {metrics}")
+        typer.echo(_wrote(out, metrics, page))

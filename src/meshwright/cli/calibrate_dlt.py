@@ -2,7 +2,9 @@
 
 The command parses options, reads the control points and observations CSVs, calls
 :func:`meshwright.geometry.dlt_calibration.calibrate_dlt`, prints the summary (RMS per camera,
-worst points) and writes the cameras file plus ``OUT-stem.metrics.json`` beside it.
+worst points) and writes the cameras file, ``OUT-stem.metrics.json`` beside it and the
+calibration report (:func:`meshwright.report.calibration_report.write_dlt_report`) into
+``OUT-stem_report/`` (``--report DIR`` elsewhere, ``--no-report`` none).
 """
 
 from __future__ import annotations
@@ -14,6 +16,13 @@ from typing import Annotated, Any, Literal, cast
 import typer
 
 from meshwright.cli import common
+from meshwright.cli.calibrate_board import (
+    NOREPORT_HELP,
+    REPORT_HELP,
+    command_line,
+    report_folder,
+)
+from meshwright.core import progress
 from meshwright.core.errors import FormatError, ValidationError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".ppm", ".pgm")
@@ -205,13 +214,24 @@ def register(app: typer.Typer) -> None:
                 "or free (the published iteration as printed; drifts)."
             ),
         ] = "projective",
+        report: Annotated[Path | None, typer.Option("--report", help=REPORT_HELP)] = None,
+        no_report: Annotated[bool, typer.Option("--no-report", help=NOREPORT_HELP)] = False,
     ) -> None:
-        """Calibrate cameras from 3D control points and their image observations (DLT)."""
+        """Calibrate cameras from 3D control points and their image observations (DLT).
+
+        The direct linear transformation gives each image's projection matrix, decomposed
+        into K, R and t; optionally the control points are re-intersected from all images
+        and the DLT repeated, and the cameras refined with distortion. Writes the cameras
+        file, OUT-stem.metrics.json and the calibration report.
+        """
         from meshwright.geometry.dlt import Solver
         from meshwright.geometry.dlt_calibration import calibrate_dlt
         from meshwright.io.cameras import write_cameras
         from meshwright.io.observations import read_control_points, read_observations
+        from meshwright.report.calibration_report import write_dlt_report
         from meshwright.report.metrics import write_metrics
+
+        folder = report_folder(out, report, no_report)
 
         if (image_size is None) == (images is None):
             raise ValidationError(
@@ -241,10 +261,42 @@ def register(app: typer.Typer) -> None:
         )
         unit = ctrl.unit or common.STATE.unit
         write_cameras(result.camera_list(), out, unit=unit)
+        extra = {"report": str(folder / "report.html")} if folder is not None else {}
         metrics_path = write_metrics(
-            {**common.command_record("calibrate dlt"), **_metrics(result, unit)},
+            {**common.command_record("calibrate dlt", **extra), **_metrics(result, unit)},
             common.metrics_path_for(out),
         )
+        page = None
+        if folder is not None:
+            with progress.status("writing the calibration report"):
+                page = write_dlt_report(
+                    result,
+                    obs,
+                    folder,
+                    unit=unit,
+                    config={
+                        "control": str(control),
+                        "observations": str(observations),
+                        "image_size": image_size,
+                        "images": None if images is None else str(images),
+                        "iterate": iterate,
+                        "refine": refine,
+                        "tol": tol,
+                        "distortion": list(_distortion(distortion)),
+                        "shared_intrinsics": shared_intrinsics,
+                        "solver": solver,
+                        "datum": datum,
+                    },
+                    command=command_line(),
+                    inputs={
+                        "control points": str(control),
+                        "observations": str(observations),
+                        "unit": unit or "(not stated)",
+                        "cameras file": str(out),
+                        "metrics file": str(metrics_path),
+                    },
+                    warnings=progress.collected_warnings(),
+                )
         typer.echo(
             f"DLT calibration of {len(result.cameras)} images from {len(result.points)} "
             f"control points ({'refined' if refine else 'linear'}):"
@@ -260,7 +312,8 @@ def register(app: typer.Typer) -> None:
             state = "converged" if result.converged else "NOT converged"
             last = float(result.changes[-1]) if result.iterations else 0.0
             typer.echo(
-                f"  iteration 2.16: {result.iterations} iterations, {state}, last change "
+                f"  iterative DLT (control points re-intersected): {result.iterations} "
+                f"iterations, {state}, last change "
                 f"{last:.3g} {unit or '(world unit)'}"
             )
         worst = ", ".join(f"{n} {r:.3f} px" for n, r in result.worst_points(5))
@@ -270,4 +323,6 @@ def register(app: typer.Typer) -> None:
                 f"  ignored {len(result.ignored_points)} observed points that are not control "
                 f"points: {', '.join(result.ignored_points[:5])}"
             )
-        typer.echo(f"wrote {out} and {metrics_path}")
+        typer.echo(
+            f"wrote {out} and {metrics_path}" + (f"; report: {page}" if page is not None else "")
+        )

@@ -10,11 +10,21 @@ Ground truth files: 8/16-bit PGM or PNG holding ``disparity * gt_scale`` (Middle
 tsukuba 16, venus 8; the 2006 aloe 1), or PFM (``inf`` = unknown). Masks: PNG/PGM with 255 =
 non-occluded (Middlebury's ``nonocc.png`` / ``mask0nocc.png``), or a bool array.
 
+:func:`infer_gt_scale` derives the scale from the file type where the data sets agree: PFM 1
+(float disparities, Middlebury 2014), 16-bit PNG 256 (KITTI), 8-bit PNG 1 (Middlebury
+2005/2006 such as ``aloeGT.png``). PGM files of Middlebury 2001 differ per scene (tsukuba 16,
+venus 8), so for them the scale must be given.
+
+A score that cannot be measured (the RMS of a map without any estimate on the evaluated
+pixels) is None in :meth:`DisparityScores.to_dict`, with a ``rms_note`` saying why: JSON has
+no NaN.
+
 Hand-written: the scores are a few numpy reductions; images are read with Pillow.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +35,18 @@ from meshwright.core.checks import check_positive
 from meshwright.core.errors import FormatError, ValidationError
 
 THRESHOLDS: tuple[float, ...] = (1.0, 2.0, 4.0)
+
+NO_ESTIMATE_NOTE = "no valid disparity to score (every evaluated pixel is a hole)"
+"""Why ``rms`` is None: the map has no finite, non-negative disparity on these pixels."""
+
+KNOWN_SCALES = (
+    "PFM: 1 (float disparities, Middlebury 2014)",
+    "16-bit PNG: 256 (KITTI)",
+    "8-bit PNG: 1 (Middlebury 2005/2006, e.g. aloeGT.png)",
+    "PGM (Middlebury 2001): tsukuba 16, venus 8",
+)
+"""The ground-truth scale conventions :func:`infer_gt_scale` knows (and the PGM ones it
+cannot tell apart)."""
 
 
 @dataclass(frozen=True)
@@ -43,24 +65,38 @@ class DisparityScores:
     density: float
     rms: float
 
-    def to_dict(self) -> dict[str, float | int]:
-        """``{"n_pixels", "bad-1", "bad-2", "bad-4", "density", "rms"}`` (shares 0..1, px)."""
-        out: dict[str, float | int] = {"n_pixels": self.n_pixels}
+    def to_dict(self) -> dict[str, float | int | str | None]:
+        """``{"n_pixels", "bad-1", "bad-2", "bad-4", "density", "rms"}`` (shares 0..1, px).
+
+        Without any estimate ``rms`` is None and ``rms_note`` says why (valid JSON).
+        """
+        out: dict[str, float | int | str | None] = {"n_pixels": self.n_pixels}
         for t, v in self.bad.items():
             out[f"bad-{t:g}"] = v
         out["density"] = self.density
-        out["rms"] = self.rms
+        if math.isfinite(self.rms):
+            out["rms"] = self.rms
+        else:
+            out["rms"] = None
+            out["rms_note"] = NO_ESTIMATE_NOTE
         return out
 
 
 @dataclass(frozen=True)
 class StereoEvaluation:
-    """Scores over all pixels with ground truth and, given a mask, the non-occluded ones."""
+    """Scores over all pixels with ground truth and, given a mask, the non-occluded ones.
+
+    Attributes:
+        all: scores over every pixel with ground truth.
+        nonocc: scores over the non-occluded ones (with a mask), else None.
+        n_negative: pixels of the map holding a negative disparity (scored as holes).
+    """
 
     all: DisparityScores
     nonocc: DisparityScores | None = None
+    n_negative: int = 0
 
-    def to_dict(self) -> dict[str, dict[str, float | int]]:
+    def to_dict(self) -> dict[str, dict[str, float | int | str | None]]:
         """JSON-ready ``{"all": {...}, "nonocc": {...}}`` (nonocc only with a mask)."""
         out = {"all": self.all.to_dict()}
         if self.nonocc is not None:
@@ -92,7 +128,8 @@ def evaluate_disparity(
     """Score a disparity map against ground truth.
 
     Args:
-        disparity: (h, w) float estimate, px; NaN or inf (or negative) = no estimate.
+        disparity: (h, w) float estimate, px; NaN or inf (or negative) = no estimate
+            (negative ones are counted in ``n_negative``).
         gt: (h, w) ground truth as stored: ``gt / gt_scale`` is px; 0, negative, NaN or inf
             = unknown (not evaluated).
         gt_scale: the divisor of the stored values (tsukuba 16, venus 8, aloe 1).
@@ -126,16 +163,20 @@ def evaluate_disparity(
     with np.errstate(invalid="ignore"):
         known = np.isfinite(truth) & (truth > 0)
         est = d.astype(np.float64)
-        has = np.isfinite(est) & (est >= 0)
+        finite = np.isfinite(est)
+        has = finite & (est >= 0)
+        n_negative = int(np.count_nonzero(finite & (est < 0)))
     err = np.where(has & known, np.abs(np.where(has, est, 0.0) - np.where(known, truth, 0.0)), 0.0)
     result_all = _scores(err, has, known, tuple(thresholds))
     if mask is None:
-        return StereoEvaluation(result_all)
+        return StereoEvaluation(result_all, n_negative=n_negative)
     m = np.asarray(mask)
     if m.shape != d.shape:
         raise ValidationError(f"`mask` must have shape {d.shape}, got {m.shape}")
     return StereoEvaluation(
-        result_all, _scores(err, has, known & m.astype(bool), tuple(thresholds))
+        result_all,
+        _scores(err, has, known & m.astype(bool), tuple(thresholds)),
+        n_negative=n_negative,
     )
 
 
@@ -191,6 +232,47 @@ def read_ground_truth(path: str | os.PathLike[str], *, gt_scale: float = 1.0) ->
     with np.errstate(invalid="ignore"):
         out[~(np.isfinite(out) & (out > 0))] = np.nan
     return out
+
+
+def infer_gt_scale(path: str | os.PathLike[str]) -> tuple[float, str]:
+    """The divisor of a ground-truth file's values, from its type, and why.
+
+    Returns:
+        (scale, reason): PFM 1 (float disparities), 16-bit PNG 256 (KITTI: disparity x 256),
+        8-bit PNG 1 (Middlebury 2005/2006: the value is the disparity in px).
+
+    Raises:
+        ValidationError: a PGM (Middlebury 2001 scenes differ: tsukuba 16, venus 8) or
+            another type whose convention is not known; the message lists the known ones.
+        FormatError: the file is missing or not an image.
+    """
+    source = Path(path)
+    known = "; ".join(KNOWN_SCALES)
+    if source.suffix.lower() == ".pfm":
+        return 1.0, "PFM holds float disparities in px"
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(source) as img:
+            fmt, mode = img.format, img.mode
+    except FileNotFoundError:
+        raise FormatError("ground truth file not found", path=source) from None
+    except (OSError, UnidentifiedImageError, ValueError, SyntaxError) as exc:
+        raise FormatError(f"cannot read the ground truth image: {exc}", path=source) from None
+    if fmt == "PNG" and mode.startswith("I"):
+        return 256.0, "16-bit PNG: KITTI convention, value = disparity x 256"
+    if fmt == "PNG" and mode in ("L", "P", "LA", "RGB", "RGBA"):
+        return 1.0, "8-bit PNG: Middlebury 2005/2006 convention, value = disparity in px"
+    if fmt == "PPM":
+        raise ValidationError(
+            f"{source.name}: the scale of PGM ground truth differs between data sets "
+            f"(Middlebury 2001: tsukuba 16, venus 8); give it with --gt-scale. Known "
+            f"conventions: {known}"
+        )
+    raise ValidationError(
+        f"{source.name}: no known ground-truth scale for {fmt or 'this'} files; give it with "
+        f"--gt-scale. Known conventions: {known}"
+    )
 
 
 def read_nonocc_mask(path: str | os.PathLike[str]) -> np.ndarray:
