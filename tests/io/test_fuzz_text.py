@@ -20,10 +20,18 @@ from hypothesis import strategies as st
 
 from meshwright.core import Camera, MeshwrightError, PointCloud, RigidTransform
 from meshwright.core.frames import Trajectory
+from meshwright.io.camera_files import (
+    read_camera_json,
+    read_opencv_cameras,
+    write_open3d_cameras,
+    write_opencv_cameras,
+)
 from meshwright.io.cameras import read_cameras, write_cameras
 from meshwright.io.depth import read_depth_image, write_depth_image
 from meshwright.io.las import read_las, write_las
 from meshwright.io.middlebury import read_middlebury_par
+from meshwright.io.pfm import write_disparity_pfm
+from meshwright.io.raster import RasterImage, read_raster
 from meshwright.io.seedlists import (
     read_colored_points,
     read_edges,
@@ -111,7 +119,9 @@ def corrupted(draw: st.DrawFn, sample: bytes) -> bytes:
 
 def _valid(result: Any) -> None:
     """A reader that did not raise must return one of meshwright's valid objects."""
-    if isinstance(result, list):
+    if isinstance(result, RasterImage):
+        assert result.values.ndim in (2, 3) and result.valid_mask().shape == result.values.shape[:2]
+    elif isinstance(result, list):
         assert all(isinstance(r, Camera) for r in result)
     elif isinstance(result, np.ndarray):
         assert result.ndim == 2 and result.dtype == np.float64 and np.all(result >= 0)
@@ -159,6 +169,7 @@ def samples(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Sample]:
     poses = [RigidTransform.from_rotvec(rng.normal(size=3), rng.normal(size=3)) for _ in range(3)]
     traj = Trajectory(poses, np.array([1.0, 1.5, 2.0]))
     cam = Camera(8, 6, [[5.0, 0, 3.5], [0, 5.0, 2.5], [0, 0, 1]], name="c.png")
+    posed = Camera(8, 6, cam.K, [0.1, -0.01, 0, 0, 0.001], poses[0].R, poses[0].t, "d")
     writers: dict[str, tuple[str, Callable[[Path], None]]] = {
         "xyz": ("a.xyz", lambda p: write_xyz(cloud, p)),
         "cpts": ("a.cpts", lambda p: write_colored_points(cloud, p)),
@@ -172,6 +183,12 @@ def samples(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Sample]:
         "laz": ("a.laz", lambda p: write_las(cloud.replace(attributes={}), p)),
         "png": ("a.png", lambda p: write_depth_image(rng.uniform(0, 3, (6, 8)), p)),
         "pgm": ("a.pgm", lambda p: write_depth_image(rng.uniform(0, 3, (6, 8)), p)),
+        "yml": ("a.yml", lambda p: write_opencv_cameras([cam], p, unit="mm")),
+        "stereo_yml": ("s.yml", lambda p: write_opencv_cameras([cam, posed], p)),
+        "cams_yml": ("c.yml", lambda p: write_opencv_cameras([posed, cam, posed], p)),
+        "xml": ("a.xml", lambda p: write_opencv_cameras([cam, posed], p)),
+        "open3d": ("a.open3d.json", lambda p: write_open3d_cameras([cam, posed], p)),
+        "pfm": ("a.pfm", lambda p: write_disparity_pfm(p, rng.uniform(0, 9, (6, 8)))),
     }
     out = {}
     for key, (name, write) in writers.items():
@@ -213,6 +230,14 @@ test_fuzz_las = _case("las", read_las)
 test_fuzz_laz = _case("laz", read_las)
 test_fuzz_depth_png = _case("png", read_depth_image)
 test_fuzz_depth_pgm = _case("pgm", read_depth_image)
+test_fuzz_opencv_yml = _case("yml", read_opencv_cameras)
+test_fuzz_opencv_stereo_yml = _case("stereo_yml", read_opencv_cameras)
+test_fuzz_opencv_cameras_yml = _case("cams_yml", read_opencv_cameras)
+test_fuzz_opencv_xml = _case("xml", read_opencv_cameras)
+test_fuzz_open3d_json = _case("open3d", read_camera_json)
+test_fuzz_camera_json = _case("json", read_camera_json)
+test_fuzz_pfm = _case("pfm", read_raster)
+test_fuzz_raster_png = _case("png", read_raster)
 
 
 def test_samples_are_valid(samples: dict[str, Sample]) -> None:
@@ -231,6 +256,12 @@ def test_samples_are_valid(samples: dict[str, Sample]) -> None:
         "png": read_depth_image,
         "pgm": read_depth_image,
         "par": lambda p: read_middlebury_par(p, image_size=(8, 6)),
+        "yml": read_opencv_cameras,
+        "stereo_yml": read_opencv_cameras,
+        "cams_yml": read_opencv_cameras,
+        "xml": read_opencv_cameras,
+        "open3d": read_camera_json,
+        "pfm": read_raster,
     }
     for key, reader in readers.items():
         sample = samples[key]

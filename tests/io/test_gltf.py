@@ -16,6 +16,7 @@ import trimesh
 import meshwright.io
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
+from meshwright.core.pointcloud import PointCloud
 from meshwright.io._images import decode_texture, encode_png
 from meshwright.io.gltf import read_glb, write_glb
 from meshwright.io.obj import read_obj
@@ -118,8 +119,14 @@ def test_vertex_coloured_mesh_and_point_only_mesh(tmp_path: Path) -> None:
     points = Mesh(mesh.vertices, np.zeros((0, 3)), vertex_colors=mesh.vertex_colors)
     write_glb(points, tmp_path / "p.glb")
     assert _split(tmp_path / "p.glb")[0]["meshes"][0]["primitives"][0]["mode"] == 0
-    back = read_glb(tmp_path / "p.glb")
-    assert back.n_faces == 0 and back.n_vertices == mesh.n_vertices
+    back = read_glb(tmp_path / "p.glb")  # no triangles: a point cloud, as in every reader
+    assert isinstance(back, PointCloud) and len(back) == mesh.n_vertices
+    np.testing.assert_array_equal(back.colors, mesh.vertex_colors)
+    assert "read as a point cloud of its 50 vertices" in " ".join(back.meta["warnings"])
+    write_glb(back, tmp_path / "p2.glb")  # and back: a POINTS primitive again
+    again = read_glb(tmp_path / "p2.glb")
+    assert isinstance(again, PointCloud)
+    np.testing.assert_allclose(again.points, back.points, atol=1e-6)
 
 
 def test_far_from_origin_keeps_detail_through_a_node_translation(tmp_path: Path) -> None:
@@ -230,25 +237,124 @@ def test_errors(tmp_path: Path) -> None:
     cases = [
         ({"extensionsRequired": ["KHR_draco_mesh_compression"]}, "cannot decode.*draco"),
         ({"accessors": doc["accessors"][:1]}, r"accessors\[\d\], which does not exist"),
-        ({"textures": doc["textures"] * 2, "materials": doc["materials"] + [
-            {"pbrMetallicRoughness": {"baseColorTexture": {"index": 1}}}]}, None),
     ]  # fmt: skip
     for change, message in cases:
         broken = {**doc, **change}
-        if message is None:  # a second primitive with another texture image
-            broken["images"] = doc["images"] * 2
-            broken["textures"] = [{"source": 0}, {"source": 1}]
-            prim = dict(doc["meshes"][0]["primitives"][0], material=1)
-            broken["meshes"] = [{"primitives": [doc["meshes"][0]["primitives"][0], prim]}]
-            message = "2 different textures.*load_texture=False"
         (tmp_path / "b.bin").write_bytes(blob)
         broken["buffers"] = [{"byteLength": len(blob), "uri": "b.bin"}]
         (tmp_path / "b.gltf").write_text(json.dumps(broken))
         with pytest.raises(FormatError, match=message):
             read_glb(tmp_path / "b.gltf")
-    assert read_glb(tmp_path / "b.gltf", load_texture=False).texture is None
     with pytest.raises(ValidationError, match="no vertices"):
         write_glb(Mesh(np.zeros((0, 3)), np.zeros((0, 3))), tmp_path / "e.glb")
     with pytest.raises(ValidationError, match="must be a Mesh"):
         write_glb(np.zeros((3, 3)), tmp_path / "e.glb")  # type: ignore[arg-type]
     assert not (tmp_path / "e.glb").exists()
+
+
+# -- several textures ---------------------------------------------------------------------------
+def _two_texture_glb(path: Path, *, with_plain: bool = False) -> tuple[list, list, list]:
+    """A GLB with two quads, each on its own texture (and a third, untextured quad if
+    ``with_plain``); returns the textures, each quad's per-vertex uvs and its positions."""
+    rng = np.random.default_rng(3)
+    textures = [
+        rng.integers(0, 256, (4, 6, 3)).astype(np.uint8),
+        rng.integers(0, 256, (8, 5, 3)).astype(np.uint8),
+    ]
+    uv_sets = [
+        np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32),
+        np.array([[1.1, 0.2], [1.9, 0.2], [1.9, 0.9], [1.1, 0.9]], np.float32),  # 2nd repeat
+    ]
+    quads = [np.array([[0, 0, k], [1, 0, k], [1, 1, k], [0, 1, k]], np.float32) for k in range(3)]
+    blob = bytearray()
+    views: list[pygltflib.BufferView] = []
+    accessors: list[pygltflib.Accessor] = []
+
+    def add(data: bytes, **acc: object) -> int:
+        blob.extend(b"\0" * (-len(blob) % 4))
+        views.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data)))
+        blob.extend(data)
+        if not acc:
+            return len(views) - 1
+        accessors.append(pygltflib.Accessor(bufferView=len(views) - 1, **acc))  # type: ignore[arg-type]
+        return len(accessors) - 1
+
+    faces = np.array([0, 1, 2, 0, 2, 3], np.uint32)
+    primitives = []
+    for k in range(3 if with_plain else 2):
+        position = add(quads[k].tobytes(), componentType=5126, count=4, type="VEC3",
+                       min=quads[k].min(0).tolist(), max=quads[k].max(0).tolist())  # fmt: skip
+        indices = add(faces.tobytes(), componentType=5125, count=6, type="SCALAR")
+        attributes = pygltflib.Attributes(POSITION=position)
+        if k < 2:
+            st_ = np.stack([uv_sets[k][:, 0], 1 - uv_sets[k][:, 1]], axis=1).astype(np.float32)
+            attributes.TEXCOORD_0 = add(st_.tobytes(), componentType=5126, count=4, type="VEC2")
+        primitives.append(
+            pygltflib.Primitive(attributes=attributes, indices=indices, material=min(k, 2))
+        )
+    images = [
+        pygltflib.Image(bufferView=add(encode_png(t)), mimeType="image/png") for t in textures
+    ]
+    materials = [
+        pygltflib.Material(pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
+            baseColorTexture=pygltflib.TextureInfo(index=k))) for k in range(2)
+    ] + [pygltflib.Material()]  # fmt: skip
+    gltf = pygltflib.GLTF2(
+        asset=pygltflib.Asset(version="2.0"),
+        scene=0,
+        scenes=[pygltflib.Scene(nodes=[0])],
+        nodes=[pygltflib.Node(mesh=0)],
+        meshes=[pygltflib.Mesh(primitives=primitives)],
+        materials=materials,
+        textures=[pygltflib.Texture(source=k) for k in range(2)],
+        images=images,
+        accessors=accessors,
+        bufferViews=views,
+        buffers=[pygltflib.Buffer(byteLength=len(blob))],
+    )
+    gltf.set_binary_blob(bytes(blob))
+    path.write_bytes(b"".join(gltf.save_to_bytes()))
+    return textures, uv_sets, quads
+
+
+def _texel(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Nearest texel colours at (k, 2) uvs (v up, repeating)."""
+    h, w = texture.shape[:2]
+    x = np.floor((uv[:, 0] % 1.0) * w).astype(int)
+    y = np.floor((1.0 - uv[:, 1] % 1.0) * h).astype(int)
+    return texture[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)]
+
+
+@pytest.mark.parametrize("with_plain", [False, True])
+def test_primitives_with_two_textures_share_one_atlas(tmp_path: Path, with_plain: bool) -> None:
+    textures, uv_sets, _ = _two_texture_glb(tmp_path / "two.glb", with_plain=with_plain)
+    mesh = read_glb(tmp_path / "two.glb")
+    assert isinstance(mesh, Mesh) and mesh.n_faces == (6 if with_plain else 4)
+    notes = " ".join(mesh.meta["warnings"])
+    assert "primitives use 2 textures: merged them into one" in notes
+    atlas = mesh.texture
+    assert atlas is not None and mesh.uvs is not None
+    # every point of every textured triangle shows the texel it showed in its own texture
+    weights = np.random.default_rng(0).dirichlet([1, 1, 1], size=200)
+    corners = np.array([0, 1, 2, 0, 2, 3]).reshape(2, 3)
+    for k in range(2):
+        for tri in range(2):
+            face = 2 * k + tri
+            original = weights @ uv_sets[k][corners[tri]].astype(np.float64)
+            merged = weights @ mesh.uvs[face]
+            np.testing.assert_array_equal(_texel(atlas, merged), _texel(textures[k], original))
+    assert np.all((mesh.uvs >= 0) & (mesh.uvs <= 1))
+    if with_plain:  # the untextured quad samples a white tile
+        centre = mesh.uvs[4:].reshape(-1, 2)
+        assert np.all(_texel(atlas, centre) == 255)
+    # without textures the UVs of the textured quads are kept as stored
+    bare = read_glb(tmp_path / "two.glb", load_texture=False)
+    assert bare.texture is None
+
+
+def test_writer_output_with_one_texture_is_not_an_atlas(tmp_path: Path) -> None:
+    mesh = _mesh()
+    write_glb(mesh, tmp_path / "one.glb")
+    back = read_glb(tmp_path / "one.glb")
+    np.testing.assert_array_equal(back.texture, mesh.texture)
+    assert not any("atlas" in w for w in back.meta.get("warnings", []))

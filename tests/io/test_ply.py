@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
@@ -124,11 +125,16 @@ def test_wide_integer_attribute_is_kept(tmp_path: Path) -> None:
     np.testing.assert_array_equal(back.attributes["track_id"], small)
 
 
-def test_texture_is_dropped_with_a_warning(tmp_path: Path) -> None:
+def test_texture_is_dropped_with_a_note_not_a_python_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     mesh = _mesh().replace(texture=np.zeros((4, 8, 3), np.uint8))
     path = tmp_path / "t.ply"
-    with pytest.warns(UserWarning, match=r"8x4 texture was dropped .* \.obj or \.glb"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no UserWarning may leak
         write_ply(mesh, path)
+    err = capsys.readouterr().err
+    assert re.search(r"note: t\.ply: .*8x4 texture was dropped .* \.obj or \.glb", err), err
     back = read_ply(path)
     assert back.texture is None
     np.testing.assert_array_equal(back.uvs, mesh.uvs)

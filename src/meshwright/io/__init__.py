@@ -3,7 +3,12 @@
 Format modules: ``ply``, ``obj`` (+MTL + texture), ``gltf`` (GLB), ``pcd``, ``xyz`` (XYZ/CSV/TXT),
 ``las`` (LAS/LAZ), ``seedlists`` (seed 000 point/edge/trajectory lists), ``depth`` (depth
 images and RGB-D frames), ``trajectory`` (Redwood .log, TUM, 4x4 per line), ``middlebury``
-(``_par.txt`` cameras) and ``cameras`` (meshwright's cameras JSON).
+(``_par.txt`` cameras), ``cameras`` (meshwright's cameras JSON), ``camera_files`` (Open3D
+camera JSON, OpenCV calibration YAML / XML via ``opencv_storage``) and ``raster`` (disparity
+PFM, depth and other images as measurements, for ``meshwright info``).
+
+Readers put what a user should know (a dropped record, a file cut inside its last line, a
+guessed value) in ``meta["warnings"]``; writers say it through ``core.progress.note``.
 """
 
 from meshwright.io.registry import FORMATS, format_for, load, save

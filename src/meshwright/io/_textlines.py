@@ -211,3 +211,37 @@ def parse_int(token: str) -> int | None:
 def format_float(value: float) -> str:
     """Shortest text that reads back to exactly ``value`` (Python's ``repr``)."""
     return repr(float(value))
+
+
+def unterminated_tail(text: str) -> str | None:
+    """The last line of ``text`` (stripped) when the text does not end with a line break.
+
+    A text file cut while it was written or copied ends inside its last line; a file that
+    ends with ``\\n`` (or ``\\r``), or whose last line is blank, gives None.
+    """
+    if not text or text[-1] in "\r\n":
+        return None
+    tail = text[max(text.rfind("\n"), text.rfind("\r")) + 1 :].strip()
+    return tail or None
+
+
+def cut_note(tail: str, where: str = "") -> str:
+    """The note for a last line without a line break that still read as a valid row."""
+    shown = tail if len(tail) <= 60 else tail[:57] + "..."
+    return (
+        f"the file does not end with a line break, so its last line{where} may be cut short: "
+        f"{shown!r}; compare it with the source"
+    )
+
+
+def dropped_cut_note(tail: str, why: str) -> str:
+    """The note for a last line without a line break that was dropped as incomplete."""
+    shown = tail if len(tail) <= 60 else tail[:57] + "..."
+    return f"the file ends inside its last line ({shown!r}, no line break; {why}): dropped it"
+
+
+def bare_message(exc: Exception) -> str:
+    """An error's message without the ``path: `` prefix that FormatError puts before it."""
+    text = str(exc)
+    prefix = f"{getattr(exc, 'path', None)}: "
+    return text[len(prefix) :] if text.startswith(prefix) else text

@@ -25,7 +25,30 @@ FORMAT_NAME = "meshwright.cameras"
 FORMAT_VERSION = 1
 
 
-def _load(path: str | os.PathLike[str]) -> Any:
+class CameraList(list[Camera]):
+    """The cameras a file holds (a ``list``), with what the reader noted in ``meta``.
+
+    ``meta["warnings"]`` lists notes for the user (a guessed image size, a dropped field);
+    ``meta["unit"]`` is the length unit of the translations, or None; ``meta["format"]`` names
+    the file's layout.
+    """
+
+    def __init__(self, cameras: Any = (), meta: dict[str, Any] | None = None) -> None:
+        super().__init__(cameras)
+        self.meta: dict[str, Any] = dict(meta or {})
+
+    @property
+    def unit(self) -> str | None:
+        """The length unit of the camera translations, or None when the file gives none."""
+        unit = self.meta.get("unit")
+        return unit if isinstance(unit, str) else None
+
+    def replace(self, *, unit: str | None) -> CameraList:
+        """A copy labelled with ``unit`` (the CLI's ``--unit`` for a file that states none)."""
+        return CameraList(self, {**self.meta, "unit": unit})
+
+
+def load_json(path: str | os.PathLike[str]) -> Any:
     try:
         text = Path(path).read_bytes().decode("utf-8-sig")
     except OSError as exc:
@@ -51,7 +74,12 @@ def read_cameras_and_unit(path: str | os.PathLike[str]) -> tuple[list[Camera], s
         FormatError: unreadable or invalid JSON, a wrong ``format``/``version``, or a camera
             with a missing field or a wrong shape (naming the camera's index and field).
     """
-    doc = _load(path)
+    cameras = cameras_from_doc(load_json(path), path)
+    return list(cameras), cameras.unit
+
+
+def cameras_from_doc(doc: Any, path: str | os.PathLike[str]) -> CameraList:
+    """The cameras of a parsed meshwright cameras document (see :func:`read_cameras`)."""
     unit: str | None = None
     if isinstance(doc, dict):
         fmt = doc.get("format")
@@ -93,19 +121,19 @@ def read_cameras_and_unit(path: str | os.PathLike[str]) -> tuple[list[Camera], s
             raise FormatError(f"{label}: {exc}", path=path) from None
         except (TypeError, ValueError, OverflowError) as exc:
             raise FormatError(f"{label}: malformed field: {exc}", path=path) from None
-    return cameras, unit
+    return CameraList(cameras, {"unit": unit, "format": FORMAT_NAME})
 
 
-def read_cameras(path: str | os.PathLike[str]) -> list[Camera]:
+def read_cameras(path: str | os.PathLike[str]) -> CameraList:
     """Read a meshwright cameras file (or a bare JSON list of camera dicts).
 
     Returns:
-        list of Camera in file order (the unit is in :func:`read_cameras_and_unit`).
+        CameraList (a list of Camera in file order; ``.unit`` is the file's length unit).
 
     Raises:
         FormatError: as :func:`read_cameras_and_unit`.
     """
-    return read_cameras_and_unit(path)[0]
+    return cameras_from_doc(load_json(path), path)
 
 
 def write_cameras(
@@ -116,8 +144,13 @@ def write_cameras(
     Args:
         cameras: the cameras.
         path: target ``.json``.
-        unit: length unit of the translations (``"m"``, ``"mm"``), or None if unknown.
+        unit: length unit of the translations (``"m"``, ``"mm"``); None takes the unit of a
+            :class:`CameraList` (None if it has none).
     """
+    if unit is None:
+        unit = getattr(cameras, "unit", None)
+    if not isinstance(cameras, Camera | Sequence):
+        raise ValidationError(f"`cameras` must be Cameras, got {type(cameras).__name__}")
     items = [cameras] if isinstance(cameras, Camera) else list(cameras)
     for i, cam in enumerate(items):
         if not isinstance(cam, Camera):

@@ -6,13 +6,32 @@ import os
 from pathlib import Path
 from typing import Any
 
+from meshwright.core.camera import Camera
 from meshwright.core.errors import FormatError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
-from meshwright.io.registry import format_for, load, save
+from meshwright.io.registry import CAMERA_SUFFIXES, format_for, load, save
 
 POINT_ONLY = {".xyz", ".pts", ".csv", ".txt", ".pcd", ".las", ".laz", ".cpts", ".edg", ".trj"}
 MESH_ONLY = {".obj", ".glb"}
+GEOMETRY = POINT_ONLY | MESH_ONLY | {".ply"}
+
+
+def _is_cameras(obj: Any) -> bool:
+    return isinstance(obj, list | tuple) and bool(obj) and all(isinstance(c, Camera) for c in obj)
+
+
+def _what(obj: Any) -> str:
+    if _is_cameras(obj):
+        return f"{len(obj)} camera{'s' if len(obj) > 1 else ''}"
+    kind = getattr(obj, "kind", None)
+    if isinstance(kind, str):
+        return f"an image ({kind})"
+    if isinstance(obj, Mesh):
+        return "a mesh"
+    if isinstance(obj, PointCloud):
+        return "a point cloud"
+    return f"a {type(obj).__name__}"
 
 
 def prepare_conversion(
@@ -22,15 +41,28 @@ def prepare_conversion(
 
     A mesh written to a point-cloud format keeps its vertices (with colours and normals); a
     point cloud cannot become a mesh here (that needs a meshing step) and raises FormatError.
-    ``texture=False`` drops a mesh's texture image (UVs are kept).
+    ``texture=False`` drops a mesh's texture image (UVs are kept), as does a PLY target
+    (which has no place for it; the note says so). Cameras go only to camera formats and
+    geometry only to geometry formats.
 
     Raises:
-        FormatError: a point cloud to a mesh-only format, or ``src`` and ``dst`` are one file.
+        FormatError: a point cloud to a mesh-only format, cameras to a geometry format (or the
+            reverse), an image to any format, or ``src`` and ``dst`` are one file.
     """
     notes: list[str] = []
     target = format_for(dst)
     if Path(src).resolve() == Path(dst).resolve():
         raise FormatError("input and output are the same file", path=dst)
+    if _is_cameras(obj) and target not in CAMERA_SUFFIXES:
+        raise FormatError(
+            f"holds {_what(obj)}; write cameras to .json (meshwright), .open3d.json (Open3D) "
+            f"or .yml / .xml (OpenCV), not {target}",
+            path=src,
+        )
+    if target in GEOMETRY and not isinstance(obj, Mesh | PointCloud):
+        raise FormatError(f"holds {_what(obj)}, not a point cloud or mesh for {target}", path=src)
+    if target in CAMERA_SUFFIXES and not _is_cameras(obj):
+        raise FormatError(f"holds {_what(obj)}, not cameras for {target}", path=src)
     if isinstance(obj, Mesh) and target in POINT_ONLY:
         notes.append(f"{target} holds points only: wrote the {obj.n_vertices} mesh vertices")
         obj = obj.to_pointcloud()
@@ -40,9 +72,18 @@ def prepare_conversion(
             ".las instead, or mesh the cloud first)",
             path=src,
         )
-    if isinstance(obj, Mesh) and not texture and obj.texture is not None:
-        notes.append("texture image dropped (--no-texture); UVs kept")
-        obj = obj.replace(texture=None)
+    image = obj.texture if isinstance(obj, Mesh) else None
+    if isinstance(obj, Mesh) and image is not None:
+        if not texture:
+            notes.append("texture image dropped (--no-texture); UVs kept")
+            obj = obj.replace(texture=None)
+        elif target == ".ply":
+            h, w = image.shape[:2]
+            notes.append(
+                f"PLY has no place for a texture image: the {w}x{h} texture was dropped (the "
+                "UVs are kept as face 'texcoord'); convert to .obj or .glb to keep it"
+            )
+            obj = obj.replace(texture=None)
     return obj, notes
 
 

@@ -18,7 +18,9 @@ POSITION, NORMAL, COLOR_0, TEXCOORD_n of the base-colour texture, accessors with
 normalised integer types (KHR_mesh_quantization), buffers from the GLB chunk, data URIs or
 files beside the .gltf. Vertices that were split for UVs are merged back (equal position,
 normal and colour), restoring the mesh's connectivity and, for files written here, its vertex
-order. Several different textures in use raise a FormatError, as in the OBJ reader.
+order. Primitives that use several different textures get one atlas: the images side by side
+(edge-padded), each primitive's UVs remapped into its tile, untextured primitives on a white
+tile (noted in ``meta["warnings"]``). A file without triangles is read as a PointCloud.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ import pygltflib
 from meshwright.core.atomic import write_bytes_atomic
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
+from meshwright.core.pointcloud import PointCloud
 from meshwright.io._files import read_bytes
 from meshwright.io._images import decode_texture, encode_png
 from meshwright.io._polygons import fan_triangulate, strips_to_triangles
@@ -60,6 +63,8 @@ _SUPPORTED_EXTENSIONS = {"KHR_mesh_quantization", "KHR_materials_unlit"}
 _MAX_DEPTH = 64
 _MAX_NODE_VISITS = 100_000  # shared children can make a small file's tree exponentially large
 _MAX_VERTICES = 100_000_000  # all instances together; a small file can reference much data
+_ATLAS_PAD = 2  # pixels of repeated edge around each texture in a merged atlas
+_MAX_ATLAS_PIXELS = 2**28
 
 
 # ----------------------------------------------------------------------------- reading
@@ -67,7 +72,7 @@ _MAX_VERTICES = 100_000_000  # all instances together; a small file can referenc
 
 def read_glb(
     path: str | os.PathLike[str], *, load_texture: bool = True, merge_vertices: bool = True
-) -> Mesh:
+) -> Mesh | PointCloud:
     """Read a binary glTF (.glb) or JSON glTF (.gltf) file into one Mesh.
 
     Args:
@@ -80,12 +85,14 @@ def read_glb(
         Mesh with vertices (n, 3) float64 in world coordinates (node transforms applied), in
         ``asset.extras.unit`` if set, else metres; faces (m, 3) int64; vertex_colors (n, 3)
         uint8, vertex_normals (n, 3) float64, uvs (m, 3, 2) float64 (v up) and texture
-        (h, w, 3) uint8 where the file has them. ``meta["warnings"]`` lists what was skipped.
+        (h, w, 3) uint8 where the file has them (several textures merged into one atlas).
+        ``meta["warnings"]`` lists what was skipped or changed. A file with no triangles
+        gives a PointCloud of its vertices.
 
     Raises:
         FormatError: missing file, not glTF, damaged container/JSON/accessors, indices out of
-            range, required extensions meshwright cannot decode (Draco, meshopt, ...), several
-            textures in use.
+            range, required extensions meshwright cannot decode (Draco, meshopt, ...),
+            textures too large to merge into one atlas.
     """
     path = Path(path)
     data = read_bytes(path)
@@ -269,7 +276,7 @@ class _Reader:
         return out.astype(np.float64) if dtype.kind == "f" else out.astype(np.int64)
 
     # --- scene
-    def mesh(self, *, load_texture: bool, merge_vertices: bool) -> Mesh:
+    def mesh(self, *, load_texture: bool, merge_vertices: bool) -> Mesh | PointCloud:
         required = self.doc.get("extensionsRequired", [])
         if not isinstance(required, list):
             raise self.fail("'extensionsRequired' must be a list")
@@ -448,7 +455,7 @@ class _Reader:
 
     def combine(
         self, parts: list[dict[str, Any]], *, load_texture: bool, merge_vertices: bool
-    ) -> Mesh:
+    ) -> Mesh | PointCloud:
         offsets = np.cumsum([0] + [len(p["vertices"]) for p in parts])
         vertices = np.concatenate([p["vertices"] for p in parts])
         faces = np.concatenate([p["faces"] + o for p, o in zip(parts, offsets, strict=False)])
@@ -461,30 +468,110 @@ class _Reader:
             normals = np.concatenate([p["normals"] for p in parts])
         elif any("normals" in p for p in parts):
             self.notes.append("normals on only some primitives: dropped")
-        if all("uv" in p for p in parts):
-            uv = np.concatenate([p["uv"] for p in parts])
-        elif any("uv" in p for p in parts):
-            self.notes.append("texture coordinates on only some primitives: dropped")
-        texture = None
-        images = sorted({p["image"] for p in parts if p["image"] is not None})
-        if load_texture and uv is not None and images:
-            if len(images) > 1:
-                raise self.fail(
-                    f"primitives use {len(images)} different textures; a Mesh holds one: "
-                    "merge them into one atlas, or read with load_texture=False"
-                )
-            texture = self.image(images[0])
-        uvs = None if uv is None else uv[faces]
-        if merge_vertices and len(vertices):
-            vertices, faces, colors, normals = _merge(vertices, faces, colors, normals)
         extras = self.doc.get("asset", {})
         extras = extras.get("extras", {}) if isinstance(extras, dict) else {}
         unit = extras.get("unit", "m") if isinstance(extras, dict) else "m"
+        unit = unit if isinstance(unit, str) else None
+        if len(faces) == 0:
+            # points only: a point cloud, as in the other readers (no merging: the split for
+            # UVs that merging undoes only happens on faces)
+            self.notes.append(
+                f"holds no triangles: read as a point cloud of its {len(vertices)} vertices"
+            )
+            return PointCloud(vertices, colors, normals, unit=unit, meta={"warnings": self.notes})
+        texture = uvs = None
+        textured = [p for p in parts if p["image"] is not None and "uv" in p]
+        images = sorted({p["image"] for p in textured})
+        single = len(images) == 1 and len(textured) == len(parts)
+        if load_texture and textured and not single:
+            texture, uvs = self.atlas(parts, images)
+        else:
+            if all("uv" in p for p in parts):
+                uv = np.concatenate([p["uv"] for p in parts])
+                uvs = uv[faces]
+            elif any("uv" in p for p in parts):
+                self.notes.append("texture coordinates on only some primitives: dropped")
+            if load_texture and uvs is not None and images:
+                texture = self.image(images[0])
+        if merge_vertices and len(vertices):
+            vertices, faces, colors, normals = _merge(vertices, faces, colors, normals)
         meta: dict[str, Any] = {"warnings": self.notes} if self.notes else {}
         return Mesh(
-            vertices, faces, colors, normals, uvs, texture,
-            unit=unit if isinstance(unit, str) else None, meta=meta,
+            vertices, faces, colors, normals, uvs, texture, unit=unit, meta=meta,
         )  # fmt: skip
+
+    def atlas(
+        self, parts: list[dict[str, Any]], images: list[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One texture for primitives that use several: the images side by side in an atlas
+        (each padded by repeating its edge pixels, so filtering does not bleed), every
+        primitive's UVs mapped into its image's tile; primitives without a texture map to a
+        white tile. Returns the atlas (h, w, 3) uint8 and per-corner uvs (m, 3, 2)."""
+        tiles = [self.image(i) for i in images]
+        plain = any(p["image"] is None or "uv" not in p for p in parts)
+        if plain:
+            tiles.append(np.full((4, 4, 3), 255, np.uint8))
+        pad = _ATLAS_PAD
+        boxes, width, height = _pack([(t.shape[1] + 2 * pad, t.shape[0] + 2 * pad) for t in tiles])
+        if width * height > _MAX_ATLAS_PIXELS:
+            raise self.fail(
+                f"primitives use {len(images)} textures, too large to merge into one atlas "
+                f"({width}x{height} pixels); read with load_texture=False"
+            )
+        atlas = np.zeros((height, width, 3), np.uint8)
+        for tile, (x, y) in zip(tiles, boxes, strict=True):
+            padded = np.pad(tile, ((pad, pad), (pad, pad), (0, 0)), mode="edge")
+            atlas[y : y + padded.shape[0], x : x + padded.shape[1]] = padded
+        slot = {image: k for k, image in enumerate(images)}
+        pieces = []
+        clamped = 0
+        for p in parts:
+            m = len(p["faces"])
+            if p["image"] is None or "uv" not in p:
+                k, corner = len(tiles) - 1, np.full((m, 3, 2), 0.5)
+            else:
+                k, corner = slot[p["image"]], p["uv"][p["faces"]]
+                # a triangle in another repeat of the texture (uv beyond 0..1) moves back into
+                # 0..1 by whole periods; one spanning a texture edge cannot, and is clamped
+                shift = np.floor(np.nan_to_num(corner.min(axis=1, keepdims=True)))
+                corner = corner - shift
+                outside = ~((corner >= -1e-6) & (corner <= 1 + 1e-6)).all(axis=(1, 2))
+                clamped += int(outside.sum())
+                corner = np.clip(np.nan_to_num(corner), 0.0, 1.0)
+            h, w = tiles[k].shape[:2]
+            x0, y0 = boxes[k][0] + pad, boxes[k][1] + pad
+            # uv (v up) -> pixel position in the tile -> uv in the atlas
+            u = (x0 + corner[..., 0] * w) / width
+            v = 1.0 - (y0 + (1.0 - corner[..., 1]) * h) / height
+            pieces.append(np.stack([u, v], axis=-1))
+        self.notes.append(
+            f"primitives use {len(images)} textures: merged them into one {width}x{height} "
+            "atlas (UVs remapped into it)"
+        )
+        if clamped:
+            self.notes.append(
+                f"{clamped} triangles repeat their texture across its edge; their UVs were "
+                "clamped into their atlas tile"
+            )
+        return atlas, np.concatenate(pieces)
+
+
+def _pack(sizes: list[tuple[int, int]]) -> tuple[list[tuple[int, int]], int, int]:
+    """Shelf packing of (width, height) boxes, tallest first, in rows about as wide as the
+    square root of their total area; returns each box's (x, y) and the atlas size."""
+    row_width = max(max(w for w, _ in sizes), int(np.ceil(np.sqrt(sum(w * h for w, h in sizes)))))
+    order = sorted(range(len(sizes)), key=lambda i: -sizes[i][1])
+    boxes: list[tuple[int, int]] = [(0, 0)] * len(sizes)
+    x = y = shelf = width = 0
+    for i in order:
+        w, h = sizes[i]
+        if x and x + w > row_width:
+            x, y, shelf = 0, y + shelf, 0
+        boxes[i] = (x, y)
+        x += w
+        shelf = max(shelf, h)
+        width = max(width, x)
+    return boxes, width, y + shelf
 
 
 def _is_int(value: Any) -> bool:
@@ -515,17 +602,30 @@ def _merge(
 # ----------------------------------------------------------------------------- writing
 
 
-def write_glb(mesh: Mesh, path: str | os.PathLike[str]) -> None:
+def _points_as_mesh(cloud: PointCloud) -> Mesh:
+    """A point cloud as a mesh without faces (its points, colours and normals)."""
+    return Mesh(
+        cloud.points,
+        np.zeros((0, 3), np.int64),
+        vertex_colors=cloud.colors,
+        vertex_normals=cloud.normals,
+        unit=cloud.unit,
+    )
+
+
+def write_glb(mesh: Mesh | PointCloud, path: str | os.PathLike[str]) -> None:
     """Write a mesh as binary glTF 2.0 (.glb), atomically; see the module docstring.
 
     Args:
         mesh: Mesh with at least one vertex; vertex colours, normals, uvs + texture are kept
-            (a mesh without faces is written as a POINTS primitive).
+            (a mesh without faces, or a PointCloud, is written as a POINTS primitive).
         path: target .glb file.
 
     Raises:
         ValidationError: not a Mesh, or a mesh without vertices.
     """
+    if isinstance(mesh, PointCloud):
+        mesh = _points_as_mesh(mesh)
     if not isinstance(mesh, Mesh):
         raise ValidationError(f"`mesh` must be a Mesh, got {type(mesh).__name__}")
     if mesh.n_vertices == 0:

@@ -24,6 +24,7 @@ import numpy as np
 from meshwright.core.camera import Camera
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.io._textlines import parse_int, parse_rows, read_text, split_lines
+from meshwright.io.cameras import CameraList
 from meshwright.io.trajectory import matrix_to_pose
 
 
@@ -64,7 +65,7 @@ def _check_size(image_size: object) -> tuple[int, int]:
 
 def read_middlebury_par(
     path: str | os.PathLike[str], *, image_size: tuple[int, int] | None = None
-) -> list[Camera]:
+) -> CameraList:
     """Read a Middlebury ``_par.txt`` file.
 
     Args:
@@ -73,7 +74,7 @@ def read_middlebury_par(
             image's size from the image file beside ``path``.
 
     Returns:
-        list of Camera (one per line, in file order): ``K`` (3, 3) px, ``R`` (3, 3),
+        CameraList of Camera (one per line, in file order): ``K`` (3, 3) px, ``R`` (3, 3),
         ``t`` (3,) in the data set's world unit (metres for the Middlebury sets), no
         distortion, ``name`` = image file name.
 
@@ -123,4 +124,4 @@ def read_middlebury_par(
             )
         except ValidationError as exc:
             raise FormatError(f"line {ln.number} (camera {k}): {exc}", path=path) from None
-    return cameras
+    return CameraList(cameras, {"unit": None, "format": "middlebury"})

@@ -12,7 +12,13 @@ Choices, each recorded in ``meta["warnings"]`` when it applies:
 - several different ``map_Kd`` images in use: :class:`FormatError` (a Mesh holds one texture;
   merge them into one atlas first), unless ``load_texture=False``;
 - a vertex used with several normals (hard edges): its normals are averaged;
-- colours or UVs on only some vertices / corners: dropped.
+- colours or UVs on only some vertices / corners: dropped;
+- face corners naming ``vt`` / ``vn`` entries the file does not define (``f 1/1/1`` with no
+  ``vt`` lines): those indices are ignored;
+- line (``l``) and point (``p``) records: ignored, with their count;
+- no faces at all: the vertices are returned as a PointCloud;
+- a file that ends without a line break: noted (its last line may be cut short); when the
+  last line does not parse, it is dropped.
 
 Writing puts ``name.png`` and ``name.mtl`` beside ``name.obj`` when the mesh has a texture
 (each written atomically, the OBJ last so it never names a missing file), every number as the
@@ -37,9 +43,11 @@ import numpy as np
 from meshwright.core.atomic import atomic_write, write_bytes_atomic, write_text_atomic
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
+from meshwright.core.pointcloud import PointCloud
 from meshwright.io._files import read_bytes
 from meshwright.io._images import encode_png, read_texture
 from meshwright.io._polygons import fan_triangulate
+from meshwright.io._textlines import bare_message, cut_note, dropped_cut_note, unterminated_tail
 
 __all__ = ["read_obj", "write_obj"]
 
@@ -60,13 +68,14 @@ class _Scan:
     f_material: list[int] = field(default_factory=list)
     materials: list[str] = field(default_factory=list)
     mtllibs: list[str] = field(default_factory=list)
+    ignored: dict[str, int] = field(default_factory=dict)  # 'l' / 'p' records skipped
     unit: str | None = None
 
 
 # ----------------------------------------------------------------------------- reading
 
 
-def read_obj(path: str | os.PathLike[str], *, load_texture: bool = True) -> Mesh:
+def read_obj(path: str | os.PathLike[str], *, load_texture: bool = True) -> Mesh | PointCloud:
     """Read a Wavefront OBJ file, with its MTL material and texture image when present.
 
     Args:
@@ -78,11 +87,12 @@ def read_obj(path: str | os.PathLike[str], *, load_texture: bool = True) -> Mesh
         Mesh: vertices (n, 3) float64 in the file's unit (``# unit ..`` comment, else None),
         faces (m, 3) int64, vertex_colors (n, 3) uint8 or None, vertex_normals (n, 3)
         float64 or None, uvs (m, 3, 2) float64 or None, texture (h, w, 3) uint8 or None.
-        ``meta`` lists ``materials`` used, ``texture_file`` and any ``warnings``.
+        ``meta`` lists ``materials`` used, ``texture_file`` and any ``warnings``. A file
+        without faces gives a PointCloud of its vertices (with a note).
 
     Raises:
-        FormatError: missing file, binary data, no vertices, malformed numbers, indices out of
-            range, a corrupt texture image, several texture images in use.
+        FormatError: missing file, binary data, no vertices, malformed numbers, vertex
+            indices out of range, a corrupt texture image, several texture images in use.
 
     Example:
         >>> import tempfile, pathlib
@@ -95,11 +105,39 @@ def read_obj(path: str | os.PathLike[str], *, load_texture: bool = True) -> Mesh
     data = read_bytes(path)
     if b"\x00" in data:
         raise FormatError("holds binary data (NUL bytes): not a text OBJ file", path=path)
-    scan = _scan(data.decode("utf-8", errors="replace"))
+    text = data.decode("utf-8", errors="replace")
+    tail = unterminated_tail(text)
+    try:
+        return _read(text, path, load_texture, tail, [])
+    except FormatError as exc:
+        # a file cut inside its last line: read it without that line, or fail as it was
+        cut = max(text.rfind("\n"), text.rfind("\r"))
+        if tail is None or cut < 0:
+            raise
+        try:
+            note = dropped_cut_note(tail, bare_message(exc))
+            return _read(text[: cut + 1], path, load_texture, None, [note])
+        except FormatError:
+            raise exc from None
+
+
+def _read(
+    text: str, path: Path, load_texture: bool, tail: str | None, notes: list[str]
+) -> Mesh | PointCloud:
+    scan = _scan(text)
+    if tail is not None:
+        reason = _cut_reason(scan, tail)
+        notes.append(cut_note(tail) if reason is None else dropped_cut_note(tail, reason))
     if not scan.v:
         raise FormatError("no vertices ('v' lines): not an OBJ file?", path=path)
-    notes: list[str] = []
     meta: dict[str, Any] = {}
+    for key, what in (("l", "line"), ("p", "point")):
+        count = scan.ignored.get(key, 0)
+        if count:
+            notes.append(
+                f"ignored {count} {what} record{'s' if count > 1 else ''} ('{key}'): meshwright "
+                "reads faces and vertices only"
+            )
     vertices, colors = _parse_vertices(scan.v, notes, path)
     n = len(vertices)
     uv_table = _parse_table(scan.vt, 1, "vt", path)
@@ -116,6 +154,14 @@ def read_obj(path: str | os.PathLike[str], *, load_texture: bool = True) -> Mesh
         meta["materials"] = [scan.materials[i] for i in in_use.tolist() if i >= 0]
     elif len(vn_table) == n:
         normals = vn_table[:, :3]
+    if len(faces) == 0:
+        notes.append(f"holds no faces: read as a point cloud of its {n} vertices")
+        meta.pop("materials", None)
+        meta["warnings"] = notes
+        try:
+            return PointCloud(vertices, colors, normals, unit=scan.unit, meta=meta)
+        except ValidationError as exc:
+            raise FormatError(str(exc), path=path) from None
     texture = None
     if load_texture and (scan.mtllibs or meta.get("materials")):
         texture = _load_material_texture(path, scan, meta, notes)
@@ -129,6 +175,33 @@ def read_obj(path: str | os.PathLike[str], *, load_texture: bool = True) -> Mesh
         return Mesh(vertices, faces, colors, normals, uvs, texture, unit=scan.unit, meta=meta)
     except ValidationError as exc:
         raise FormatError(str(exc), path=path) from None
+
+
+def _cut_reason(scan: _Scan, tail: str) -> str | None:
+    """Why the last line (``tail``, which has no line break) is provably incomplete, or None.
+
+    The line is removed from ``scan`` when it is: a face with fewer than 3 corners or whose
+    last corner has fewer ``/`` parts than its first, or a ``v`` / ``vt`` / ``vn`` line with
+    fewer numbers than the line of its kind before it.
+    """
+    key = tail.split(None, 1)[0]
+    if key == "f" and scan.f:
+        corners = scan.f[-1].split() or [""]
+        short = len(corners) < 3 or corners[-1].count("/") < corners[0].count("/")
+        if short or (corners[-1].endswith("/") and not corners[0].endswith("/")):
+            scan.f.pop()
+            scan.f_base.pop()
+            scan.f_material.pop()
+            n = len(corners)
+            return f"a face with {n} corner{'s' if n != 1 else ''}, the last one {corners[-1]!r}"
+        return None
+    rows = {"v": scan.v, "vt": scan.vt, "vn": scan.vn}.get(key)
+    if rows and len(rows) > 1:
+        have, before = len(rows[-1].split()), len(rows[-2].split())
+        if have < before:
+            rows.pop()
+            return f"{have} numbers where the '{key}' line before it has {before}"
+    return None
 
 
 def _scan(text: str) -> _Scan:
@@ -186,6 +259,8 @@ def _scan(text: str) -> _Scan:
             material = known[name]
         elif key == "mtllib":
             scan.mtllibs.append(rest.strip())
+        elif key in ("l", "p"):
+            scan.ignored[key] = scan.ignored.get(key, 0) + 1
     return scan
 
 
@@ -291,6 +366,25 @@ def _resolve(raw: np.ndarray, base: np.ndarray, count: int, what: str, path: Pat
     return np.where(present, idx, 0), present
 
 
+def _resolve_optional(
+    raw: np.ndarray, base: np.ndarray, count: int, what: str, notes: list[str]
+) -> _Indices:
+    """As :func:`_resolve` for the optional vt / vn indices: corners that name ones the file
+    does not define (``f 1/1/1`` without ``vt`` lines) make the reader ignore them all, with a
+    note, as trimesh and Open3D do."""
+    present = raw != 0
+    idx = np.where(raw > 0, raw - 1, base + raw)
+    bad = present & ((idx < 0) | (idx >= count))
+    if bad.any():
+        value, short = int(raw[bad][0]), what.split()[-1].strip("()")
+        notes.append(
+            f"{int(bad.sum())} face corners name a {what} the file does not define (e.g. index "
+            f"{value}; the file defines {count}): all {short} indices ignored"
+        )
+        return np.zeros_like(idx), np.zeros_like(present)
+    return np.where(present, idx, 0), present
+
+
 def _parse_faces(
     scan: _Scan, n: int, n_vt: int, n_vn: int, notes: list[str], meta: dict[str, Any], path: Path
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Indices, _Indices, np.ndarray]:
@@ -303,8 +397,8 @@ def _parse_faces(
     v_idx, v_present = _resolve(raw[:, 0], base[:, 0], n, "vertex", path)
     if not v_present.all():
         raise FormatError("a face corner has vertex index 0 (OBJ indices start at 1)", path=path)
-    vt_idx = _resolve(raw[:, 1], base[:, 1], n_vt, "texture coordinate", path)
-    vn_idx = _resolve(raw[:, 2], base[:, 2], n_vn, "normal", path)
+    vt_idx = _resolve_optional(raw[:, 1], base[:, 1], n_vt, "texture coordinate (vt)", notes)
+    vn_idx = _resolve_optional(raw[:, 2], base[:, 2], n_vn, "normal (vn)", notes)
     corners, polygon = fan_triangulate(lengths)
     n_poly = int((lengths > 3).sum())
     if n_poly:
@@ -464,7 +558,7 @@ def _is_number(word: str) -> bool:
 # ----------------------------------------------------------------------------- writing
 
 
-def write_obj(mesh: Mesh, path: str | os.PathLike[str]) -> None:
+def write_obj(mesh: Mesh | PointCloud, path: str | os.PathLike[str]) -> None:
     """Write a mesh as OBJ, plus ``<stem>.mtl`` and ``<stem>.png`` beside it when textured.
 
     Every number is written as the shortest decimal that reads back exactly, so vertices,
@@ -474,12 +568,21 @@ def write_obj(mesh: Mesh, path: str | os.PathLike[str]) -> None:
     ``<stem>.png`` files are replaced.
 
     Args:
-        mesh: the Mesh; vertices (n, 3) float64, optional colours, normals, uvs, texture.
+        mesh: the Mesh; vertices (n, 3) float64, optional colours, normals, uvs, texture
+            (a PointCloud is written as vertices without faces).
         path: target .obj file.
 
     Raises:
         ValidationError: ``mesh`` is not a Mesh.
     """
+    if isinstance(mesh, PointCloud):  # vertices only
+        mesh = Mesh(
+            mesh.points,
+            np.zeros((0, 3), np.int64),
+            vertex_colors=mesh.colors,
+            vertex_normals=mesh.normals,
+            unit=mesh.unit,
+        )
     if not isinstance(mesh, Mesh):
         raise ValidationError(f"`mesh` must be a Mesh, got {type(mesh).__name__}")
     path = Path(path)

@@ -37,6 +37,7 @@ from meshwright.core.atomic import atomic_write
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.pointcloud import PointCloud
 from meshwright.io._files import read_bytes
+from meshwright.io._textlines import cut_note, dropped_cut_note, unterminated_tail
 
 __all__ = ["read_pcd", "write_pcd"]
 
@@ -113,16 +114,17 @@ def read_pcd(path: str | os.PathLike[str]) -> PointCloud:
     data = read_bytes(path)
     header, start = _parse_header(data, path)
     body = memoryview(data)[start:]
+    notes: list[str] = []
     # Damaged data may hold signalling NaNs or huge values: conversions must not warn (the
     # finite checks after them decide).
     with np.errstate(all="ignore"):
         if header.data == "ascii":
-            columns = _read_ascii(bytes(body), header, path)
+            columns = _read_ascii(bytes(body), header, path, notes)
         elif header.data == "binary":
             columns = _read_binary(body, header, path)
         else:
             columns = _read_compressed(body, header, path)
-        return _build(columns, header, path)
+        return _build(columns, header, path, notes)
 
 
 def _parse_header(data: bytes, path: Path) -> tuple[_Header, int]:
@@ -213,7 +215,12 @@ def _check_header(entries: dict[str, list[str]], unit: str | None, path: Path) -
     return _Header(version, fields, width, height, points, viewpoint, data, unit)
 
 
-def _read_ascii(body: bytes, header: _Header, path: Path) -> dict[str, np.ndarray]:
+def _read_ascii(
+    body: bytes, header: _Header, path: Path, notes: list[str]
+) -> dict[str, np.ndarray]:
+    """The data rows as columns: POINTS rows, or one fewer when the file ends without a line
+    break inside its last row, which is then dropped with a note (an unorganised cloud only);
+    rows after POINTS are ignored with a note."""
     n = header.points
     n_lines = body.count(b"\n") + 1
     if n_lines < n:
@@ -222,11 +229,28 @@ def _read_ascii(body: bytes, header: _Header, path: Path) -> dict[str, np.ndarra
         text = body.decode("ascii")
     except UnicodeDecodeError:
         raise FormatError("ascii PCD data holds non-ASCII bytes", path=path) from None
-    rows = [ln for ln in text.splitlines() if ln and not ln.isspace()][:n]
+    all_rows = [ln for ln in text.splitlines() if ln and not ln.isspace()]
+    rows = all_rows[:n]
     if len(rows) < n:
         raise FormatError(f"truncated: POINTS {n} but only {len(rows)} rows of data", path=path)
+    if len(all_rows) > n:
+        extra = len(all_rows) - n
+        notes.append(f"ignored {extra} data line{'s' if extra > 1 else ''} after POINTS {n}")
     width = sum(f.count for f in header.fields)
     tokens = [r.split() for r in rows]
+    tail = unterminated_tail(text) if len(all_rows) == n else None
+    if tail is not None and n:
+        fits = len(tokens[-1]) == width and all(_is_number(t) for t in tokens[-1])
+        if fits:
+            notes.append(cut_note(tail, f" (point {n - 1})"))
+        elif header.height == 1:
+            notes.append(
+                dropped_cut_note(
+                    tail, f"{len(tokens[-1])} of the {width} values the FIELDS/COUNT declare"
+                )
+            )
+            n -= 1
+            rows, tokens = rows[:n], tokens[:n]
     bad = next((i for i, t in enumerate(tokens) if len(t) != width), None)
     if bad is not None:
         raise FormatError(
@@ -247,6 +271,14 @@ def _read_ascii(body: bytes, header: _Header, path: Path) -> dict[str, np.ndarra
         columns.setdefault(f.name, values)
         col += f.count
     return columns
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
 
 
 def _ascii_packed_color(tokens: list[str]) -> np.ndarray:
@@ -331,7 +363,9 @@ def _read_compressed(body: memoryview, header: _Header, path: Path) -> dict[str,
     return columns
 
 
-def _build(columns: dict[str, np.ndarray], header: _Header, path: Path) -> PointCloud:
+def _build(
+    columns: dict[str, np.ndarray], header: _Header, path: Path, notes: list[str]
+) -> PointCloud:
     names = [f.name for f in header.fields]
     missing = [k for k in "xyz" if k not in columns]
     if missing:
@@ -344,7 +378,6 @@ def _build(columns: dict[str, np.ndarray], header: _Header, path: Path) -> Point
         raise FormatError("PCD x/y/z fields must have COUNT 1", path=path)
     points = np.concatenate([columns[k].astype(np.float64) for k in "xyz"], axis=1)
     finite = np.isfinite(points).all(axis=1)
-    notes: list[str] = []
     normals = colors = None
     if all(k in columns and columns[k].shape[1] == 1 for k in _NORMALS):
         normals = np.concatenate([columns[k].astype(np.float64) for k in _NORMALS], axis=1)

@@ -10,13 +10,15 @@ What maps where (reading; writing is the inverse):
 - ``face`` ``vertex_indices`` / ``vertex_index`` lists -> faces, polygons fan-triangulated
   (``meta["triangulated_polygons"]`` counts them); a MeshLab-style ``texcoord`` list (2 values
   per corner) -> per-corner ``uvs``; other scalar face properties -> ``face_attributes``.
-  ``tristrips`` (as in igea.ply) are decoded too. A file with a face element is a Mesh, any
-  other file a PointCloud (range grids and other elements are skipped and named in
-  ``meta["ignored_elements"]``).
+  ``tristrips`` (as in igea.ply) are decoded too. A file with faces is a Mesh, any other file
+  (also one whose face element is empty) a PointCloud (range grids and other elements are
+  skipped and named in ``meta["ignored_elements"]``).
 - ``comment unit m`` -> ``unit``; a ``comment TextureFile name.png`` (MeshLab) loads the texture.
 
 Textures: PLY has no standard place for an image, so :func:`write_ply` keeps the UVs (as
-``texcoord``) but drops the texture image, with a ``UserWarning`` that says to save .obj or .glb.
+``texcoord``) but drops the texture image, with a note (``meshwright.core.progress.note``)
+that says to save .obj or .glb. An ASCII file that ends without a line break is noted (its last
+row may be cut short); a last row that does not fit the header is then dropped with a note.
 
 plyfile parses and validates the header (its type names and rules). Hand-written:
 
@@ -40,7 +42,6 @@ import io
 import os
 import re
 import struct
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import chain
@@ -50,6 +51,7 @@ from typing import Any
 import numpy as np
 import plyfile
 
+from meshwright.core import progress
 from meshwright.core.atomic import atomic_write
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
@@ -57,6 +59,7 @@ from meshwright.core.pointcloud import PointCloud
 from meshwright.io._files import read_bytes
 from meshwright.io._images import read_texture
 from meshwright.io._polygons import fan_triangulate, strips_to_triangles
+from meshwright.io._textlines import cut_note, dropped_cut_note, unterminated_tail
 
 __all__ = ["read_ply", "write_ply"]
 
@@ -134,14 +137,15 @@ def read_ply(path: str | os.PathLike[str]) -> PointCloud | Mesh:
     body = data[body_start:]
     del data
     _check_sizes(fmt, elements, body, path)
+    notes: list[str] = []
     # Damaged data may hold signalling NaNs or huge values: conversions must not warn (the
     # finite checks after them decide).
     with np.errstate(all="ignore"):
         if fmt == "ascii":
-            columns = _read_ascii(body, elements, path)
+            columns = _read_ascii(body, elements, path, notes)
         else:
             columns = _read_binary(body, elements, fmt, path)
-        return _build(columns, elements, header, fmt, path)
+        return _build(columns, elements, header, fmt, path, notes)
 
 
 def _parse_header(
@@ -204,17 +208,24 @@ def _wanted(elements: list[tuple[plyfile.PlyElement, int]]) -> set[str]:
 
 
 def _read_ascii(
-    body: bytes, elements: list[tuple[plyfile.PlyElement, int]], path: Path
+    body: bytes, elements: list[tuple[plyfile.PlyElement, int]], path: Path, notes: list[str]
 ) -> dict[str, _Columns]:
+    """Every wanted element's rows; a file that ends without a line break is checked: its last
+    row is dropped with a note when it does not parse (the file was cut inside it), and noted
+    as possibly cut short when it does."""
     try:
         text = body.decode("ascii")
     except UnicodeDecodeError:
         raise FormatError("ASCII PLY body holds non-ASCII bytes", path=path) from None
     lines = [ln for ln in text.splitlines() if ln and not ln.isspace()]
+    declared = sum(count for _, count in elements)
+    tail = unterminated_tail(text)
+    last = max((i for i, (_, count) in enumerate(elements) if count), default=-1)
+    cut_in = last if tail is not None and len(lines) == declared else -1
     wanted = _wanted(elements)
     out: dict[str, _Columns] = {}
     pos = 0
-    for elt, count in elements:
+    for i, (elt, count) in enumerate(elements):
         rows = lines[pos : pos + count]
         pos += count
         if len(rows) < count:
@@ -223,8 +234,34 @@ def _read_ascii(
                 f"{len(rows)}",
                 path=path,
             )
-        if elt.name in wanted and elt.name not in out:
+        if i == cut_in:
+            where = f" ('{elt.name}' row {count - 1})"
+            if elt.name not in wanted or elt.name in out:
+                notes.append(cut_note(rows[-1].strip(), where))
+                continue
+            try:
+                out[elt.name] = _parse_ascii_element(rows, elt, path)
+            except FormatError as exc:
+                try:
+                    out[elt.name] = _parse_ascii_element(rows[:-1], elt, path)
+                except FormatError:
+                    raise exc from None
+                notes.append(
+                    dropped_cut_note(
+                        rows[-1].strip(),
+                        f"'{elt.name}' row {count - 1} of {count} does not fit the header",
+                    )
+                )
+            else:
+                notes.append(cut_note(rows[-1].strip(), where))
+        elif elt.name in wanted and elt.name not in out:
             out[elt.name] = _parse_ascii_element(rows, elt, path)
+    if len(lines) > declared:
+        extra = len(lines) - declared
+        notes.append(
+            f"ignored {extra} line{'s' if extra > 1 else ''} after the {declared} rows the "
+            "header declares"
+        )
     return out
 
 
@@ -427,8 +464,8 @@ def _build(
     header: plyfile.PlyData,
     fmt: str,
     path: Path,
+    notes: list[str],
 ) -> PointCloud | Mesh:
-    notes: list[str] = []
     vertex = columns.get("vertex")
     if vertex is None:
         raise FormatError("PLY file has no 'vertex' element", path=path)
@@ -452,6 +489,21 @@ def _build(
         meta["ignored_elements"] = ignored
     is_mesh = any(name in columns for name in _FACE_ELEMENTS)
     try:
+        if is_mesh:
+            face_meta: dict[str, Any] = {}
+            face_notes: list[str] = []
+            faces, uvs, face_attrs = _pick_faces(columns, len(points), face_meta, face_notes, path)
+            if len(faces) == 0 and len(points):
+                # a mesh format without faces is a point cloud, as in every other reader
+                notes.extend(face_notes)
+                notes.append(
+                    f"the file declares faces but holds none: read as a point cloud of its "
+                    f"{len(points)} vertices"
+                )
+                is_mesh = False
+            else:
+                meta.update(face_meta)
+                notes.extend(face_notes)
         if not is_mesh:
             finite = np.isfinite(points).all(axis=1)
             if not finite.all():
@@ -467,7 +519,6 @@ def _build(
         if not np.isfinite(points).all():
             bad = int((~np.isfinite(points).all(axis=1)).sum())
             raise FormatError(f"{bad} mesh vertices have non-finite coordinates", path=path)
-        faces, uvs, face_attrs = _pick_faces(columns, len(points), meta, notes, path)
         texture = None
         texture_file = _comment_value(comments, "TextureFile")
         if uvs is not None and texture_file:
@@ -619,8 +670,9 @@ def write_ply(
     MeshLab-style ``texcoord`` list; ``unit`` as ``comment unit ..``.
 
     Args:
-        obj: PointCloud, or Mesh (its texture image is dropped with a ``UserWarning``:
-            PLY has no standard place for it; use .obj or .glb to keep it).
+        obj: PointCloud, or Mesh (its texture image is dropped with a ``note:`` line via
+            :func:`meshwright.core.progress.note`: PLY has no standard place for it; use .obj
+            or .glb to keep it).
         path: target .ply file.
         binary: binary (default) or ASCII (floats printed with 17 significant digits).
         byte_order: ``"<"`` little endian (default) or ``">"`` big endian, for binary files.
@@ -659,12 +711,10 @@ def write_ply(
         face += _attribute_columns(obj.face_attributes, {"vertex_indices", "texcoord"})
         elements.append(("face", m, face))
         if obj.texture is not None:
-            warnings.warn(
-                f"{path}: PLY has no place for a texture image: the "
+            progress.note(
+                f"{Path(path).name}: PLY has no place for a texture image: the "
                 f"{obj.texture.shape[1]}x{obj.texture.shape[0]} texture was dropped (the UVs "
-                "are kept as face 'texcoord'); save as .obj or .glb to keep it",
-                UserWarning,
-                stacklevel=2,
+                "are kept as face 'texcoord'); save as .obj or .glb to keep it"
             )
     header = _header(elements, _FORMATS[bo] if binary else "ascii", obj.unit)
     with atomic_write(path, "wb") as fh:

@@ -1,8 +1,10 @@
 """``load(path)`` / ``save(obj, path)``: dispatch on the file name to the format modules.
 
 Each entry maps a file-name suffix (matched case-insensitively, longest first, so
-``_par.txt`` wins over ``.txt``) to ``(module, reader, writer)``; modules are imported lazily so
-``import meshwright.io`` stays cheap.
+``_par.txt`` wins over ``.txt`` and ``.open3d.json`` over ``.json``) to ``(module, reader,
+writer)``; modules are imported lazily so ``import meshwright.io`` stays cheap. Where one
+suffix covers several layouts the reader tells them apart by content: a ``.json`` camera file
+may be meshwright's, Open3D's or OpenCV's; a ``.png`` a 16-bit depth image or another image.
 """
 
 from __future__ import annotations
@@ -34,8 +36,24 @@ FORMATS: dict[str, tuple[str, str | None, str | None]] = {
     ".log": ("meshwright.io.trajectory", "read_redwood_log", "write_redwood_log"),
     ".tum": ("meshwright.io.trajectory", "read_tum", "write_tum"),
     "_par.txt": ("meshwright.io.middlebury", "read_middlebury_par", None),
-    ".json": ("meshwright.io.cameras", "read_cameras", "write_cameras"),
+    # camera files: JSON layouts are told apart by content (meshwright, Open3D, OpenCV)
+    ".json": ("meshwright.io.camera_files", "read_camera_json", "write_cameras"),
+    ".open3d.json": ("meshwright.io.camera_files", "read_camera_json", "write_open3d_cameras"),
+    ".yml": ("meshwright.io.camera_files", "read_opencv_cameras", "write_opencv_cameras"),
+    ".yaml": ("meshwright.io.camera_files", "read_opencv_cameras", "write_opencv_cameras"),
+    ".xml": ("meshwright.io.camera_files", "read_opencv_cameras", "write_opencv_cameras"),
+    # images as measurements: disparity PFM, 16-bit depth images, other images (read only)
+    ".pfm": ("meshwright.io.raster", "read_raster", None),
+    ".png": ("meshwright.io.raster", "read_raster", None),
+    ".pgm": ("meshwright.io.raster", "read_raster", None),
+    ".tif": ("meshwright.io.raster", "read_raster", None),
+    ".tiff": ("meshwright.io.raster", "read_raster", None),
+    ".jpg": ("meshwright.io.raster", "read_raster", None),
+    ".jpeg": ("meshwright.io.raster", "read_raster", None),
 }
+
+#: Suffixes whose files hold cameras (``list[Camera]``), not geometry.
+CAMERA_SUFFIXES = frozenset({".json", ".open3d.json", ".yml", ".yaml", ".xml", "_par.txt"})
 
 
 def _entry(path: str | os.PathLike[str]) -> tuple[str, tuple[str, str | None, str | None]]:
@@ -54,8 +72,9 @@ def _function(module: str, name: str) -> Callable[..., Any]:
 def load(path: str | os.PathLike[str], **options: Any) -> Any:
     """Read any supported file; the type returned depends on the format.
 
-    Returns ``PointCloud`` or ``Mesh`` for geometry, ``list[Camera]`` for cameras files and
-    Middlebury ``_par.txt``, a ``Trajectory`` for ``.log`` / ``.tum`` files.
+    Returns ``PointCloud`` or ``Mesh`` for geometry, ``list[Camera]`` (a ``CameraList``) for
+    camera files (meshwright / Open3D JSON, OpenCV YAML / XML, Middlebury ``_par.txt``), a
+    ``Trajectory`` for ``.log`` / ``.tum`` files, a ``RasterImage`` for ``.pfm`` and images.
 
     Raises:
         UnsupportedFormatError: unknown suffix. FormatError: missing, corrupt or truncated file.

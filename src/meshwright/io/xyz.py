@@ -33,6 +33,7 @@ from meshwright.core.pointcloud import PointCloud
 from meshwright.io._textlines import (
     Line,
     SkipReport,
+    cut_note,
     format_float,
     modal_count,
     parse_int,
@@ -41,6 +42,7 @@ from meshwright.io._textlines import (
     read_text,
     split_lines,
     tokenize,
+    unterminated_tail,
 )
 
 #: Column-name aliases (lower case) -> canonical field.
@@ -269,6 +271,7 @@ def read_xyz(
 
     body_lines = lines[start:]
     values, ok = _parse_body(body_lines, delim, dec, m, report)
+    _check_last_line(text, body_lines, report)
 
     names: list[str] | None = None
     if header is not None:
@@ -332,6 +335,20 @@ def read_xyz(
         unit,
         meta,
     )
+
+
+def _check_last_line(text: str, body_lines: Sequence[Line], report: SkipReport) -> None:
+    """A file that ends without a line break may be cut inside its last line: a last line
+    that was skipped says so in its reason; one that parsed gets a note (it may be short)."""
+    tail = unterminated_tail(text)
+    if tail is None or not body_lines or body_lines[-1].text != tail:
+        return
+    number = body_lines[-1].number
+    for i, (skipped, reason) in enumerate(report.skipped):
+        if skipped == number:
+            report.skipped[i] = (number, f"the file ends inside it (no line break; {reason})")
+            return
+    report.note(cut_note(tail, f" (line {number})"))
 
 
 def _comment_header(text: str) -> list[str] | None:

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from meshwright.core.camera import Camera
+from meshwright.core.camera import DISTORTION_NAMES, Camera
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 
@@ -32,7 +32,7 @@ def _meta(meta: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def summarize(obj: Any) -> dict[str, Any]:
-    """A JSON-ready summary of a ``PointCloud``, ``Mesh``, camera list or trajectory.
+    """A JSON-ready summary of a ``PointCloud``, ``Mesh``, camera list, trajectory or image.
 
     Keys: ``type``, counts (``points`` / ``vertices``, ``faces``), ``bounds`` (min, max, size in
     the object's unit), ``unit``, ``fields`` (colours, normals, UVs, texture, attributes) and any
@@ -76,14 +76,29 @@ def summarize(obj: Any) -> dict[str, Any]:
         obj = [obj]
     if isinstance(obj, Sequence) and obj and all(isinstance(c, Camera) for c in obj):
         centres = np.array([c.center for c in obj])
+        meta = getattr(obj, "meta", {}) or {}
+        first = obj[0]
         return {
             "type": "cameras",
             "cameras": len(obj),
+            "layout": meta.get("format"),
+            "unit": meta.get("unit"),
             "image_sizes": sorted({f"{c.width}x{c.height}" for c in obj}),
             "focal_px": [round(c.fx, 3) for c in obj][:8],
+            "principal_point_px": [round(first.cx, 3), round(first.cy, 3)],
+            "distortion": {
+                "with distortion": sum(bool(np.any(c.dist)) for c in obj),
+                **(
+                    {k: float(v) for k, v in zip(DISTORTION_NAMES, first.dist, strict=True)}
+                    if np.any(first.dist)
+                    else {}
+                ),
+            },
             "centre_bounds": _bounds(centres),
             "names": [c.name for c in obj][:8],
         }
+    if hasattr(obj, "valid_mask") and hasattr(obj, "kind"):
+        return summarize_image(obj)
     poses = getattr(obj, "poses", None)
     if poses is not None:
         centres = np.array([p.t for p in poses]).reshape(-1, 3)
@@ -96,6 +111,40 @@ def summarize(obj: Any) -> dict[str, Any]:
             "meta": _meta(getattr(obj, "meta", {}) or {}),
         }
     return {"type": type(obj).__name__}
+
+
+def summarize_image(image: Any) -> dict[str, Any]:
+    """A JSON-ready summary of a :class:`~meshwright.io.raster.RasterImage` (disparity PFM,
+    depth image or other image): size, valid share, value range and unit / scale.
+
+    Keys: ``type`` (``disparity map``, ``depth image``, ``image``), ``size`` (``WxH``),
+    ``channels``, ``stored_as`` (the file's pixel type), ``valid`` (pixels with a value),
+    ``valid_share`` (0-1), ``range`` (min, max of the valid values) and ``median``, ``unit``
+    (px, m) and ``scale`` (stored units per unit, for depth images).
+    """
+    values = np.asarray(image.values)
+    valid = image.valid_mask()
+    n = int(valid.size)
+    count = int(valid.sum())
+    picked = values[valid] if values.ndim == 2 else values[valid].reshape(-1)
+    picked = picked[np.isfinite(picked)] if picked.dtype.kind == "f" else picked
+    names = {"disparity": "disparity map", "depth": "depth image", "image": "image"}
+    out: dict[str, Any] = {
+        "type": names.get(image.kind, image.kind),
+        "size": f"{image.width}x{image.height}",
+        "channels": image.channels,
+        "stored_as": image.stored_dtype,
+        "valid": count,
+        "valid_share": round(count / n, 6) if n else 0.0,
+        "range": [float(picked.min()), float(picked.max())] if picked.size else None,
+        "median": float(np.median(picked)) if picked.size else None,
+    }
+    if image.unit:
+        out["unit"] = image.unit
+    if image.scale is not None:
+        out["scale"] = f"{image.scale:g} stored units per {image.unit}"
+    out["meta"] = _meta(getattr(image, "meta", {}) or {})
+    return out
 
 
 def format_summary(summary: Mapping[str, Any]) -> str:
