@@ -73,3 +73,40 @@ def quadrant_plane(right: np.ndarray, up: np.ndarray, *, offset: np.ndarray | No
 def silhouette(image: np.ndarray) -> np.ndarray:
     """(h, w) bool: pixels that differ from the white background."""
     return np.any(image[..., :3] < 250, axis=-1)
+
+
+def color_bar_column(
+    image: np.ndarray, table: np.ndarray, *, start: int | None = None
+) -> tuple[int, int, int] | None:
+    """Where ``image`` has a colour bar of the colormap ``table`` (256, 3) right of column
+    ``start`` (default: in its right-hand third): (column, top row, bottom row) of the
+    rightmost vertical run, at least 40 % of the height tall,
+    whose colours are the colormap's from its high end at the top to its low end at the
+    bottom, monotonically; None if there is none."""
+    h, w = image.shape[:2]
+    rgb = image[..., :3].astype(np.int32)
+    tab = table.astype(np.int32)
+    for col in range(w - 1, (2 * w // 3 if start is None else start) - 1, -1):
+        pixels = rgb[:, col]
+        d2 = ((pixels[:, None, :] - tab[None, :, :]) ** 2).sum(axis=2)
+        index, err = d2.argmin(axis=1), d2.min(axis=1)
+        on = err <= 12  # exactly (up to rounding) a colormap colour
+        rows = np.flatnonzero(on)
+        if rows.size < 0.4 * h:
+            continue
+        top, bottom = rows.min(), rows.max()
+        if not on[top : bottom + 1].all():
+            continue
+        run = index[top : bottom + 1]
+        if np.all(np.diff(run) <= 0) and run[0] - run[-1] >= 240:
+            return col, int(top), int(bottom)
+    return None
+
+
+def has_text_right_of(image: np.ndarray, col: int, top: int, bottom: int) -> bool:
+    """Whether dark label pixels (numbers) are written right of column ``col`` beside the
+    bar's top, middle and bottom."""
+    region = image[:, col + 1 :, :3].astype(int)
+    dark = np.all(region < 110, axis=2)
+    mid = (top + bottom) // 2
+    return all(dark[max(0, r - 6) : r + 7].sum() >= 5 for r in (top, mid, bottom))

@@ -10,13 +10,15 @@ from meshwright.core.errors import UnsupportedFormatError, ValidationError
 from meshwright.report.images import (
     COLORMAPS,
     INVALID_COLOR,
-    LEGEND_HEIGHT,
+    MIN_BAR_HEIGHT,
     apply_colormap,
     colormap_table,
     render_depth_colormap,
     render_disparity,
+    render_map_picture,
     save_image,
 )
+from tests.report.conftest import color_bar_column, has_text_right_of
 
 
 @pytest.mark.parametrize("name", COLORMAPS)
@@ -57,33 +59,55 @@ def test_colormap_errors_name_the_option() -> None:
         apply_colormap(np.zeros(3), value_range="ab")  # type: ignore[arg-type]
 
 
-def test_depth_colormap_marks_invalid_and_adds_legend() -> None:
+def test_depth_colormap_marks_invalid_and_puts_a_colour_bar_at_the_right() -> None:
     depth = np.tile(np.linspace(0.5, 2.0, 120), (80, 1))
     depth[:10, :10] = 0.0
     depth[-10:, -10:] = np.nan
     image = render_depth_colormap(depth, unit="m")
-    assert image.shape == (80 + LEGEND_HEIGHT, 120, 3) and image.dtype == np.uint8
+    assert image.shape[0] == 80 and image.shape[1] > 120 and image.dtype == np.uint8
     assert tuple(image[5, 5]) == INVALID_COLOR and tuple(image[75, 115]) == INVALID_COLOR
     # turbo_r: near (small depth) red-ish, far blue-ish
     near, far = image[40, 12].astype(int), image[40, 105].astype(int)
     assert near[0] > near[2] and far[2] > far[0]
-    legend = image[80:]
-    assert legend.min() < 100  # bar and text drawn
+    found = color_bar_column(image, colormap_table("turbo_r"))
+    assert found is not None and found[0] >= 120
+    assert has_text_right_of(image, *found)
     plain = render_depth_colormap(depth, legend=False)
-    assert plain.shape == (80, 120, 3) and np.array_equal(plain, image[:80])
+    assert plain.shape == (80, 120, 3) and np.array_equal(plain, image[:, :120])
+    other_unit = render_depth_colormap(depth, unit="mm")  # the unit is written on the bar
+    assert not np.array_equal(other_unit[:, 120:], image[:, 120:])
 
 
-def test_disparity_invalid_threshold_and_narrow_images() -> None:
+def test_disparity_invalid_threshold_and_small_images() -> None:
     disp = np.array([[-16.0, 0.0, 5.0, 10.0]] * 4)
     image = render_disparity(disp, legend=False)
     assert tuple(image[0, 0]) == INVALID_COLOR and tuple(image[0, 1]) == INVALID_COLOR
     assert not np.array_equal(image[0, 2], image[0, 3])
-    with_legend = render_disparity(disp)
-    assert with_legend.shape[0] == 4 + LEGEND_HEIGHT and with_legend.shape[1] >= 64
+    black = render_disparity(disp, legend=False, invalid_color=(0, 0, 0))
+    assert tuple(black[0, 0]) == (0, 0, 0) and np.array_equal(black[:, 2:], image[:, 2:])
+    with_legend = render_disparity(disp)  # 4 rows: padded to fit the bar's numbers
+    assert with_legend.shape[0] == MIN_BAR_HEIGHT and with_legend.shape[1] > 4
+    assert np.array_equal(with_legend[:4, :4], image)
+    assert color_bar_column(with_legend, colormap_table("turbo"), start=4) is not None
     with pytest.raises(ValidationError, match="`disparity` must have shape"):
         render_disparity(np.zeros(5))
     with pytest.raises(ValidationError, match="must not be empty"):
         render_depth_colormap(np.zeros((0, 4)))
+
+
+def test_map_picture_resizes_nearest_and_refuses_blank_maps() -> None:
+    disp = np.full((30, 40), np.nan)
+    disp[10:20, 10:30] = np.linspace(2.0, 40.0, 20)
+    picture = render_map_picture(disp, kind="disparity", unit="px", size=(80, None))
+    assert picture.shape[0] == 64 and picture.shape[1] > 80  # 60 rows padded to 64
+    assert tuple(picture[0, 0]) == (0, 0, 0) and tuple(picture[59, 79]) == (0, 0, 0)
+    plain = render_map_picture(disp, kind="disparity", legend=False, size=(80, None))
+    assert plain.shape == (60, 80, 3)
+    assert set(map(tuple, plain[20:40, 20:60].reshape(-1, 3))) <= set(
+        map(tuple, colormap_table("turbo"))
+    )  # nearest resampling: no blend with the black invalid pixels
+    with pytest.raises(ValidationError, match="no pixel holds a depth"):
+        render_map_picture(np.zeros((5, 5)), kind="depth", unit="mm")
 
 
 @pytest.mark.parametrize("shape", [(7, 9), (7, 9, 3), (7, 9, 4)])

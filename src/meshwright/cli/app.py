@@ -24,7 +24,12 @@ from meshwright import __version__
 from meshwright.cli import common
 from meshwright.cli.common import EXIT_CODES_HELP, command
 from meshwright.core import progress
-from meshwright.core.errors import CheckFailedError, FormatError, MeshwrightError
+from meshwright.core.errors import (
+    CheckFailedError,
+    FormatError,
+    MeshwrightError,
+    ValidationError,
+)
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 
@@ -84,20 +89,38 @@ def _root(
     progress.set_quiet(quiet)
 
 
+#: Inputs read as maps (disparity PFM, 16-bit depth images), not as geometry.
+MAP_SUFFIXES = (".pfm", ".png", ".pgm", ".tif", ".tiff", ".jpg", ".jpeg")
+
+
 @command(app, "info", out=None)
 def info_command(
-    file: Annotated[Path, typer.Argument(help="Any file meshwright reads (PLY, OBJ, PCD, ...).")],
+    file: Annotated[
+        Path,
+        typer.Argument(help="Any file meshwright reads (PLY, OBJ, PCD, ..., PFM, depth PNG)."),
+    ],
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    depth_scale: Annotated[
+        float,
+        typer.Option(
+            help="16-bit depth images: stored values per metre (1000 = millimetres; TUM: 5000)."
+        ),
+    ] = 1000.0,
 ) -> None:
-    """Type, counts, bounds (in the file's unit), fields and attributes of FILE."""
+    """Type, counts, bounds (in the file's unit), fields and attributes of FILE; for a
+    disparity PFM or depth image its size, valid pixels and value range."""
+    from meshwright.core.checks import check_positive
     from meshwright.io import load
     from meshwright.report.summary import format_summary, summarize
 
-    obj = load(file)
-    if common.STATE.unit is not None and getattr(obj, "unit", "x") is None:
+    options: dict[str, Any] = {}
+    if file.suffix.lower() in MAP_SUFFIXES:
+        options["depth_scale"] = check_positive(depth_scale, "--depth-scale")
+    obj = load(file, **options)
+    if common.STATE.unit is not None and isinstance(obj, Mesh | PointCloud) and obj.unit is None:
         obj = obj.replace(unit=common.STATE.unit)
     summary = {"file": str(file), **summarize(obj)}
-    warnings_ = list(getattr(obj, "meta", {}).get("warnings", []))
+    warnings_ = list((getattr(obj, "meta", None) or {}).get("warnings", []))
     if warnings_:
         summary["warnings"] = warnings_
     typer.echo(json.dumps(summary, indent=2) if as_json else format_summary(summary))
@@ -140,7 +163,12 @@ def convert_command(
 
 @command(app, "render", out=None, outputs=("out",))
 def render_command(
-    src: Annotated[Path, typer.Argument(help="Mesh or point cloud file.")],
+    src: Annotated[
+        Path,
+        typer.Argument(
+            help="Mesh or point cloud file, a disparity PFM or a 16-bit depth image (PNG)."
+        ),
+    ],
     out: Annotated[Path, typer.Argument(help="Output PNG.")],
     view: Annotated[
         str,
@@ -148,13 +176,24 @@ def render_command(
             help="front|back|left|right|top|bottom|iso, or 'az=30,el=20' (degrees).",
         ),
     ] = "iso",
-    width: Annotated[int, typer.Option(min=16, max=8192, help="Image width in pixels.")] = 800,
-    height: Annotated[int, typer.Option(min=16, max=8192, help="Image height in pixels.")] = 600,
+    width: Annotated[
+        int | None,
+        typer.Option(
+            min=16, max=8192, help="Image width in pixels (default 800; a map: its own size)."
+        ),
+    ] = None,
+    height: Annotated[
+        int | None,
+        typer.Option(
+            min=16, max=8192, help="Image height in pixels (default 600; a map: its own size)."
+        ),
+    ] = None,
     up: Annotated[
         str,
         typer.Option(
-            help="World axis shown upwards: auto (from the file type: OBJ/glTF/PLY +y, "
-            "LAS/PCD/XYZ +z), +z, -z, +y, -y, +x, -x."
+            help="World axis shown upwards: auto (from the file type and how the data stands: "
+            "OBJ/glTF and the Stanford bunny +y, LAS and terrains +z; the choice is shown with "
+            "--verbose), +z, -z, +y, -y, +x, -x."
         ),
     ] = "auto",
     color_by: Annotated[
@@ -163,21 +202,122 @@ def render_command(
             help="auto, texture, vertex, grey, height, or the name of a scalar attribute."
         ),
     ] = "auto",
+    colormap: Annotated[
+        str | None,
+        typer.Option(
+            help="Colours for height, attributes and maps: viridis, turbo, jet, inferno, "
+            "magma, plasma, cividis, gray (a '_r' suffix reverses), or categorical for labels "
+            "(default: labels such as segment/cluster/scan categorical, else viridis; maps "
+            "turbo)."
+        ),
+    ] = None,
+    value_range: Annotated[
+        str | None,
+        typer.Option(
+            "--range", help="'low,high' values at the ends of the colours (default: min, max)."
+        ),
+    ] = None,
+    legend: Annotated[
+        bool,
+        typer.Option(
+            "--legend/--no-legend",
+            help="Colour bar with the range and unit (or the label legend) at the right.",
+        ),
+    ] = True,
+    depth_scale: Annotated[
+        float,
+        typer.Option(
+            help="Depth images: stored values per metre (1000 = millimetres, Kinect/Redwood; "
+            "TUM RGB-D: 5000)."
+        ),
+    ] = 1000.0,
+    depth_unit: Annotated[
+        str, typer.Option(help="Depth images: unit of the colour bar: mm, cm, m or in.")
+    ] = "mm",
 ) -> None:
-    """Render a shaded picture of a mesh or point cloud, headless (no display needed)."""
-    from meshwright.report.render import parse_view, render_to_png
-    from meshwright.report.views import resolve_up
+    """Render a shaded picture of a mesh or point cloud, headless (no display needed), or a
+    colour picture of a disparity PFM / 16-bit depth image (invalid pixels black)."""
+    from meshwright.report.views import parse_view, resolve_up
 
     parsed_view = parse_view(view)
+    if up.strip().lower() != "auto":
+        resolve_up(up)  # a bad axis fails before any work
+    limits = None if value_range is None else common.parse_floats(value_range, "--range", 2)
+    if limits is not None and not limits[0] < limits[1]:
+        raise ValidationError(f"`--range` needs low < high, got {value_range!r}")
+    if src.suffix.lower() in MAP_SUFFIXES:
+        _render_map(src, out, width, height, colormap, limits, legend, depth_scale, depth_unit)
+        return
+    from meshwright.report.render import render_to_png
+
     obj = common.load_any(src)
     if not isinstance(obj, Mesh | PointCloud):
         raise FormatError(f"holds a {type(obj).__name__}, not a mesh or point cloud", path=src)
-    points = obj.vertices if isinstance(obj, Mesh) else obj.points
-    up_axis = resolve_up(up, points, src)
-    progress.debug(f"up axis {up_axis} ({'from --up' if up != 'auto' else 'chosen from the data'})")
+    if up.strip().lower() != "auto":
+        progress.debug(f"up axis {up} (from --up)")
     render_to_png(
-        obj, out, view=parsed_view, width=width, height=height, up=up_axis, color_by=color_by
+        obj,
+        out,
+        view=parsed_view,
+        width=width or 800,
+        height=height or 600,
+        up=up,
+        source=src,
+        color_by=color_by,
+        colormap=colormap,
+        value_range=limits,
+        legend=legend,
     )
+    progress.info(f"wrote {out}")
+
+
+def _render_map(
+    src: Path,
+    out: Path,
+    width: int | None,
+    height: int | None,
+    colormap: str | None,
+    limits: list[float] | None,
+    legend: bool,
+    depth_scale: float,
+    depth_unit: str,
+) -> None:
+    """``meshwright render`` of a disparity PFM or a 16-bit depth image."""
+    from meshwright.core.checks import check_positive
+    from meshwright.io.raster import read_raster
+    from meshwright.report.images import DEPTH_UNITS, render_map_picture, save_image
+
+    check_positive(depth_scale, "--depth-scale")
+    common.require_choice(depth_unit, "--depth-unit", DEPTH_UNITS)
+    if out.suffix.lower() != ".png":
+        raise ValidationError(f"the output must be a .png file, got {out.name!r}")
+    raster = read_raster(src, depth_scale=depth_scale)
+    for text in raster.meta.get("warnings", []) or []:
+        progress.note(f"{src.name}: {text}")
+    if raster.kind == "disparity":
+        values, unit = raster.values, "px"
+    elif raster.kind == "depth":
+        values, unit = raster.values / DEPTH_UNITS[depth_unit], depth_unit
+    else:
+        channels = "one channel" if raster.channels == 1 else f"{raster.channels} channels"
+        raise FormatError(
+            f"is an image of {raster.stored_dtype} pixels with {channels}, not a disparity map "
+            "(one-channel PFM) or a 16-bit depth image; nothing to render",
+            path=src,
+        )
+    try:
+        picture = render_map_picture(
+            values,
+            kind=raster.kind,
+            unit=unit,
+            colormap=colormap,
+            value_range=limits,
+            legend=legend,
+            size=(width, height),
+        )
+    except ValidationError as exc:
+        raise ValidationError(f"{src}: {exc}; nothing written") from None
+    save_image(picture, out)
     progress.info(f"wrote {out}")
 
 

@@ -1,9 +1,10 @@
-"""2-D pictures for reports: colormaps, depth and disparity maps with a legend, saving images.
+"""2-D pictures for reports: colormaps, depth and disparity maps with a colour bar, saving
+images.
 
 Colormaps come from OpenCV's lookup tables (``cv2.applyColorMap``: viridis, turbo, jet, ...);
-a ``_r`` suffix reverses any of them. The legend strip (a colour bar with the range and unit
-written under it, drawn with ``cv2.putText``) is hand-written: a few lines, no plotting
-library needed. Images are written with Pillow through :func:`meshwright.core.atomic_path`.
+a ``_r`` suffix reverses any of them. The colour bar beside a picture (the range, a middle
+value and the unit) is drawn by :mod:`meshwright.report.legend`. Images are written with
+Pillow through :func:`meshwright.core.atomic_path`.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from PIL import Image
 from meshwright.core.atomic import atomic_path
 from meshwright.core.checks import check_array
 from meshwright.core.errors import UnsupportedFormatError, ValidationError
-from meshwright.report.metrics import format_number
+from meshwright.report.legend import ColorBar, attach_panel, draw_legend, panel_width, title_of
 
 _CV2_MAPS = {
     "viridis": cv2.COLORMAP_VIRIDIS,
@@ -38,7 +39,8 @@ _CV2_MAPS = {
 COLORMAPS = (*_CV2_MAPS, "gray")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 INVALID_COLOR = (200, 200, 200)
-LEGEND_HEIGHT = 44
+#: Pictures shorter than this get white rows below so their colour bar's numbers fit.
+MIN_BAR_HEIGHT = 64
 
 
 @lru_cache(maxsize=32)
@@ -118,42 +120,26 @@ def apply_colormap(
     return out
 
 
-def legend_strip(
-    width: int,
-    *,
-    colormap: str,
-    value_range: tuple[float, float],
-    unit: str | None = None,
-    label: str | None = None,
-) -> np.ndarray:
-    """A (LEGEND_HEIGHT, width, 3) uint8 white strip: a colour bar with its range written below.
+def color_bar(
+    *, colormap: str, value_range: tuple[float, float], unit: str | None, label: str
+) -> ColorBar:
+    """The :class:`~meshwright.report.legend.ColorBar` of a colour-mapped picture."""
+    return ColorBar(colormap_table(colormap), value_range[0], value_range[1], title_of(label, unit))
 
-    Args:
-        width: strip width in pixels (>= 64).
-        colormap: the colormap the picture used.
-        value_range: (low, high) of the colour bar.
-        unit: unit appended to the numbers, e.g. "mm".
-        label: what the colours show, e.g. "depth".
+
+def with_color_bar(image: np.ndarray, bar: ColorBar) -> np.ndarray:
+    """``image`` (h, w, 3) uint8 with the colour bar ``bar`` beside it at the right.
+
+    Pictures less than :data:`MIN_BAR_HEIGHT` rows tall get white rows below first, so the
+    numbers fit.
     """
-    strip = np.full((LEGEND_HEIGHT, max(int(width), 64), 3), 255, dtype=np.uint8)
-    w = strip.shape[1]
-    left, right = max(4, w // 20), w - max(4, w // 20)
-    table = colormap_table(colormap)
-    ramp = np.linspace(0, 255, right - left).round().astype(np.intp)
-    strip[4:18, left:right] = table[ramp][None, :, :]
-    strip[3, left - 1 : right + 1] = strip[18, left - 1 : right + 1] = 90
-    strip[3:19, left - 1] = strip[3:19, right] = 90
-    suffix = f" {unit}" if unit else ""
-    lo_text = format_number(value_range[0]) + suffix
-    hi_text = format_number(value_range[1]) + suffix
-    font, scale, colour = cv2.FONT_HERSHEY_SIMPLEX, 0.42, (40, 40, 40)
-    cv2.putText(strip, lo_text, (left, 36), font, scale, colour, 1, cv2.LINE_AA)
-    (tw, _), _ = cv2.getTextSize(hi_text, font, scale, 1)
-    cv2.putText(strip, hi_text, (right - tw, 36), font, scale, colour, 1, cv2.LINE_AA)
-    if label:
-        (lw, _), _ = cv2.getTextSize(label, font, scale, 1)
-        cv2.putText(strip, label, ((w - lw) // 2, 36), font, scale, colour, 1, cv2.LINE_AA)
-    return strip
+    if image.shape[0] < MIN_BAR_HEIGHT:
+        pad = np.full((MIN_BAR_HEIGHT, image.shape[1], 3), 255, dtype=np.uint8)
+        pad[: image.shape[0]] = image
+        image = pad
+    h, w = image.shape[:2]
+    width = panel_width(bar, h, max_width=max(w // 3, 120))
+    return attach_panel(image, draw_legend(bar, h, width=width))
 
 
 def _scalar_image(
@@ -175,28 +161,36 @@ def render_depth_colormap(
     value_range: Sequence[float] | None = None,
     unit: str | None = None,
     legend: bool = True,
+    invalid_color: Sequence[int] = INVALID_COLOR,
 ) -> np.ndarray:
     """Colour a depth map for a report (near red, far blue with the default colormap).
 
     Args:
         depth: (h, w) float depth (camera z) in ``unit``; 0, negative and non-finite values
-            are invalid (grey).
+            are invalid.
         colormap: colormap name (see :data:`COLORMAPS`).
         value_range: (near, far) mapped to the colormap ends; default: valid min and max.
-        unit: depth unit printed in the legend.
-        legend: append a colour bar with the range below the picture.
+        unit: depth unit written on the colour bar.
+        legend: put a colour bar with the range and unit at the right of the picture.
+        invalid_color: RGB of invalid pixels (default light grey).
 
     Returns:
-        (h, w, 3) uint8 RGB, or (h + LEGEND_HEIGHT, w, 3) with the legend.
+        (h, w, 3) uint8 RGB, or (max(h, 64), w + bar width, 3) with the colour bar.
     """
-    data, image = _scalar_image(depth, "depth", 0.0, colormap=colormap, value_range=value_range)
+    data, image = _scalar_image(
+        depth,
+        "depth",
+        0.0,
+        colormap=colormap,
+        value_range=value_range,
+        invalid_color=invalid_color,
+    )
     if not legend:
         return image
     rng = finite_range(data, value_range)
-    strip = legend_strip(
-        image.shape[1], colormap=colormap, value_range=rng, unit=unit, label="depth"
+    return with_color_bar(
+        image, color_bar(colormap=colormap, value_range=rng, unit=unit, label="depth")
     )
-    return _stack_legend(image, strip)
 
 
 def render_disparity(
@@ -206,20 +200,22 @@ def render_disparity(
     value_range: Sequence[float] | None = None,
     invalid_at_or_below: float = 0.0,
     legend: bool = True,
+    invalid_color: Sequence[int] = INVALID_COLOR,
 ) -> np.ndarray:
     """Colour a disparity map (near = large disparity = red with the default colormap).
 
     Args:
         disparity: (h, w) float disparity in pixels; values <= ``invalid_at_or_below`` (0 is
             "unknown" in Middlebury ground truth, SGBM marks holes negative) and non-finite
-            values are invalid (grey).
+            values are invalid.
         colormap: colormap name (see :data:`COLORMAPS`).
         value_range: (low, high) in pixels; default: valid min and max.
         invalid_at_or_below: threshold for invalid pixels, px.
-        legend: append a colour bar with the range below the picture.
+        legend: put a colour bar with the range in px at the right of the picture.
+        invalid_color: RGB of invalid pixels (default light grey).
 
     Returns:
-        (h, w, 3) uint8 RGB, or (h + LEGEND_HEIGHT, w, 3) with the legend.
+        (h, w, 3) uint8 RGB, or (max(h, 64), w + bar width, 3) with the colour bar.
     """
     data, image = _scalar_image(
         disparity,
@@ -227,22 +223,75 @@ def render_disparity(
         float(invalid_at_or_below),
         colormap=colormap,
         value_range=value_range,
+        invalid_color=invalid_color,
     )
     if not legend:
         return image
     rng = finite_range(data, value_range)
-    strip = legend_strip(
-        image.shape[1], colormap=colormap, value_range=rng, unit="px", label="disparity"
+    return with_color_bar(
+        image, color_bar(colormap=colormap, value_range=rng, unit="px", label="disparity")
     )
-    return _stack_legend(image, strip)
 
 
-def _stack_legend(image: np.ndarray, strip: np.ndarray) -> np.ndarray:
-    if strip.shape[1] != image.shape[1]:  # images narrower than 64 px: pad the picture
-        pad = np.full((image.shape[0], strip.shape[1], 3), 255, dtype=np.uint8)
-        pad[:, : image.shape[1]] = image
-        image = pad
-    return np.concatenate([image, strip], axis=0)
+#: Depth units a depth picture can be drawn in, with their size in metres.
+DEPTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254}
+
+
+def render_map_picture(
+    values: Any,
+    *,
+    kind: str,
+    unit: str | None = None,
+    colormap: str | None = None,
+    value_range: Sequence[float] | None = None,
+    legend: bool = True,
+    size: tuple[int | None, int | None] = (None, None),
+    invalid_color: Sequence[int] = (0, 0, 0),
+) -> np.ndarray:
+    """The picture of a disparity or depth map a user asked for (``meshwright render``).
+
+    Args:
+        values: (h, w) float map in ``unit``; NaN, inf and values <= 0 are invalid.
+        kind: ``"disparity"`` (colormap turbo, near = red) or ``"depth"`` (turbo_r, near = red).
+        unit: unit of the values for the colour bar (``px`` for disparity).
+        colormap: colormap name; default per ``kind``.
+        value_range: (low, high) of the colours; default: valid min and max.
+        legend: put the colour bar at the right.
+        size: (width, height) in pixels of the map part; one of them keeps the aspect ratio;
+            (None, None) keeps the map's own size. Resampled nearest-neighbour, so invalid
+            pixels stay invalid.
+        invalid_color: RGB of invalid pixels (default black).
+
+    Raises:
+        ValidationError: no valid pixel (the picture would be blank), unknown ``kind``.
+    """
+    if kind not in ("disparity", "depth"):
+        raise ValidationError(f"`kind` must be 'disparity' or 'depth', got {kind!r}")
+    arr = check_array(values, kind, shape=(None, None), dtype=np.float64, finite=False)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(arr) & (arr > 0)
+    if not valid.any():
+        raise ValidationError(
+            f"no pixel holds a {kind} (all {arr.size:,} are 0 or invalid); the picture would "
+            "be blank"
+        )
+    cmap = colormap or ("turbo" if kind == "disparity" else "turbo_r")
+    image = apply_colormap(
+        np.where(valid, arr, np.nan),
+        colormap=cmap,
+        value_range=value_range,
+        invalid_color=invalid_color,
+    )
+    width, height = size
+    if width is not None or height is not None:
+        h, w = arr.shape
+        out_w = int(width) if width is not None else max(1, round(w * int(height or h) / h))
+        out_h = int(height) if height is not None else max(1, round(h * out_w / w))
+        image = cv2.resize(image, (out_w, out_h), interpolation=cv2.INTER_NEAREST)
+    if not legend:
+        return image
+    rng = finite_range(np.where(valid, arr, np.nan), value_range)
+    return with_color_bar(image, color_bar(colormap=cmap, value_range=rng, unit=unit, label=kind))
 
 
 def save_image(image: Any, path: str | os.PathLike[str]) -> Path:

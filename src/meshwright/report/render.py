@@ -38,21 +38,61 @@ from typing import Any
 
 import numpy as np
 
+from meshwright.core import progress
 from meshwright.core.camera import Camera
 from meshwright.core.errors import ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.report import gl, raster
-from meshwright.report.images import apply_colormap, save_image
-from meshwright.report.views import View, camera_matrices, framed_matrices, parse_view, up_basis
+from meshwright.report.images import apply_colormap, colormap_table, finite_range, save_image
+from meshwright.report.legend import (
+    ColorBar,
+    Legend,
+    attach_panel,
+    categories_of,
+    category_colors,
+    draw_legend,
+    is_categorical,
+    panel_width,
+    title_of,
+)
+from meshwright.report.views import (
+    View,
+    camera_matrices,
+    choose_up,
+    framed_matrices,
+    parse_view,
+    resolve_up,
+    up_basis,
+)
 
-__all__ = ["BACKENDS", "View", "backend_for", "parse_view", "render", "render_to_png"]
+__all__ = [
+    "BACKENDS",
+    "CATEGORICAL",
+    "BlankPictureError",
+    "View",
+    "backend_for",
+    "parse_view",
+    "render",
+    "render_to_png",
+]
 
 BACKENDS = ("auto", "egl", "software")
 GREY = 0.72
 _MAX_FRAMING_POINTS = 400_000
 _MIN_ROBUST_FRAMING = 1000  # fewer points than this are always framed whole
 _MAX_SIZE = 8192
+#: ``colormap`` names that ask for the categorical label palette.
+CATEGORICAL = ("categorical", "labels", "tab10", "tab20")
+_LEGEND_MIN_HEIGHT = 32  # pictures less tall than this get no legend (no room for text)
+_LEGEND_MAX_SHARE = 0.3  # a legend takes at most this share of the width for its title
+#: Attribute names (or parts of them) whose values are lengths in the object's unit.
+LENGTH_ATTRIBUTES = ("deviation", "distance", "dist", "error", "residual", "height",
+                     "elevation", "depth", "offset", "displacement", "thickness")  # fmt: skip
+
+
+class BlankPictureError(ValidationError):
+    """The render would be an empty picture (nothing of the object in view)."""
 
 
 def backend_for(backend: str = "auto") -> str:
@@ -104,18 +144,69 @@ def _background(background: str | Sequence[int]) -> tuple[np.ndarray, bool]:
 
 def _scalar(values: np.ndarray, owner: str, name: str) -> np.ndarray:
     arr = np.asarray(values)
-    if arr.ndim != 1 or not np.issubdtype(arr.dtype, np.number):
+    if arr.ndim != 1 or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
         raise ValidationError(
             f"`color_by` {owner} attribute `{name}` must be one scalar a {owner}, "
             f"got shape {arr.shape}"
         )
-    return arr.astype(np.float64)
+    return arr
+
+
+def attribute_unit(obj: Mesh | PointCloud, name: str) -> str | None:
+    """The unit of attribute ``name`` for its colour bar: ``meta["attribute_units"][name]``
+    if the object states it, ``px`` for disparities, the object's length unit for lengths
+    (deviation, distance, error, residual, height, depth, ...), else None."""
+    units = (obj.meta or {}).get("attribute_units") or {}
+    if isinstance(units, dict) and units.get(name):
+        return str(units[name])
+    low = name.lower()
+    if "disparity" in low:
+        return "px"
+    if any(word in low for word in LENGTH_ATTRIBUTES):
+        return obj.unit
+    return None
+
+
+def _mapped(
+    values: np.ndarray,
+    name: str,
+    unit: str | None,
+    colormap: str | None,
+    value_range: Sequence[float] | None,
+    *,
+    labels_allowed: bool = True,
+) -> tuple[np.ndarray, Legend]:
+    """(n, 3) float colours in [0, 1] of ``values`` and the legend that explains them."""
+    wanted = None if colormap is None else str(colormap).lower()
+    if wanted in CATEGORICAL or (
+        wanted is None and labels_allowed and is_categorical(name, values)
+    ):
+        arr = np.asarray(values)
+        if wanted in CATEGORICAL:
+            finite = arr[np.isfinite(arr)] if arr.dtype.kind == "f" else arr
+            if not labels_allowed or not np.all(finite == np.round(finite)):
+                raise ValidationError(
+                    f"`colormap={colormap!r}` needs integer labels; `{name}` holds fractional "
+                    "values (use a continuous colormap such as viridis)"
+                )
+            if arr.dtype.kind == "f":
+                arr = np.where(np.isfinite(arr), arr, -1)
+        return category_colors(arr) / 255.0, categories_of(arr, name)
+    cmap = "viridis" if wanted is None else str(colormap)
+    vals = np.asarray(values, dtype=np.float64)
+    rgb = apply_colormap(vals, colormap=cmap, value_range=value_range)
+    lo, hi = finite_range(vals, value_range)
+    return rgb / 255.0, ColorBar(colormap_table(cmap), lo, hi, title_of(name, unit))
 
 
 def _mesh_colors(
-    mesh: Mesh, color_by: str, up: str, colormap: str, value_range: Sequence[float] | None
-) -> tuple[np.ndarray | None, bool]:
-    """(m, 3, 3) float corner colours in [0, 1], or None with textured=True."""
+    mesh: Mesh,
+    color_by: str,
+    up: str,
+    colormap: str | None,
+    value_range: Sequence[float] | None,
+) -> tuple[np.ndarray | None, bool, Legend | None]:
+    """(m, 3, 3) float corner colours in [0, 1] (None with textured=True), and the legend."""
     faces = mesh.faces
     mode = color_by
     if mode == "auto":
@@ -126,25 +217,27 @@ def _mesh_colors(
     if mode == "texture":
         if mesh.texture is None or mesh.uvs is None:
             raise ValidationError("`color_by='texture'` needs a mesh with `texture` and `uvs`")
-        return None, True
+        return None, True, None
     if mode in ("vertex", "colors"):
         if mesh.vertex_colors is None:
             raise ValidationError(f"`color_by={color_by!r}` needs a mesh with `vertex_colors`")
-        return mesh.vertex_colors[faces].astype(np.float64) / 255.0, False
+        return mesh.vertex_colors[faces].astype(np.float64) / 255.0, False, None
     if mode in ("grey", "gray", "none"):
-        return np.full((mesh.n_faces, 3, 3), GREY), False
+        return np.full((mesh.n_faces, 3, 3), GREY), False, None
     if mode == "height":
         values = mesh.vertices @ up_basis(up)[2]
-        rgb = apply_colormap(values, colormap=colormap, value_range=value_range)
-        return rgb[faces].astype(np.float64) / 255.0, False
+        rgb, legend = _mapped(
+            values, "height", mesh.unit, colormap, value_range, labels_allowed=False
+        )
+        return rgb[faces], False, legend
     if mode in mesh.vertex_attributes:
         values = _scalar(mesh.vertex_attributes[mode], "vertex", mode)
-        rgb = apply_colormap(values, colormap=colormap, value_range=value_range)
-        return rgb[faces].astype(np.float64) / 255.0, False
+        rgb, legend = _mapped(values, mode, attribute_unit(mesh, mode), colormap, value_range)
+        return rgb[faces], False, legend
     if mode in mesh.face_attributes:
         values = _scalar(mesh.face_attributes[mode], "face", mode)
-        rgb = apply_colormap(values, colormap=colormap, value_range=value_range)
-        return np.repeat(rgb[:, None, :], 3, axis=1).astype(np.float64) / 255.0, False
+        rgb, legend = _mapped(values, mode, attribute_unit(mesh, mode), colormap, value_range)
+        return np.repeat(rgb[:, None, :], 3, axis=1), False, legend
     names = [*mesh.vertex_attributes, *mesh.face_attributes]
     raise ValidationError(
         f"unknown `color_by` {color_by!r} for a mesh; use auto, texture, vertex, grey, height"
@@ -153,29 +246,33 @@ def _mesh_colors(
 
 
 def _cloud_colors(
-    cloud: PointCloud, color_by: str, up: str, colormap: str, value_range: Sequence[float] | None
-) -> np.ndarray:
-    """(n, 3) float point colours in [0, 1]."""
+    cloud: PointCloud,
+    color_by: str,
+    up: str,
+    colormap: str | None,
+    value_range: Sequence[float] | None,
+) -> tuple[np.ndarray, Legend | None]:
+    """(n, 3) float point colours in [0, 1], and the legend."""
     mode = color_by
     if mode == "auto":
         mode = "colors" if cloud.colors is not None else "height"
     if mode in ("colors", "vertex"):
         if cloud.colors is None:
             raise ValidationError(f"`color_by={color_by!r}` needs a point cloud with `colors`")
-        return cloud.colors.astype(np.float64) / 255.0
+        return cloud.colors.astype(np.float64) / 255.0, None
     if mode in ("grey", "gray", "none"):
-        return np.full((len(cloud), 3), GREY)
+        return np.full((len(cloud), 3), GREY), None
     if mode == "height":
         values = cloud.points @ up_basis(up)[2]
-    elif mode in cloud.attributes:
+        return _mapped(values, "height", cloud.unit, colormap, value_range, labels_allowed=False)
+    if mode in cloud.attributes:
         values = _scalar(cloud.attributes[mode], "point", mode)
-    else:
-        names = list(cloud.attributes)
-        raise ValidationError(
-            f"unknown `color_by` {color_by!r} for a point cloud; use auto, colors, grey, height"
-            + (f" or an attribute ({', '.join(names)})" if names else "")
-        )
-    return apply_colormap(values, colormap=colormap, value_range=value_range) / 255.0
+        return _mapped(values, mode, attribute_unit(cloud, mode), colormap, value_range)
+    names = list(cloud.attributes)
+    raise ValidationError(
+        f"unknown `color_by` {color_by!r} for a point cloud; use auto, colors, grey, height"
+        + (f" or an attribute ({', '.join(names)})" if names else "")
+    )
 
 
 def _framing_points(points: np.ndarray) -> np.ndarray:
@@ -272,10 +369,12 @@ def render(
     width: int | None = None,
     height: int | None = None,
     up: str = "+z",
+    source: str | os.PathLike[str] | None = None,
     shading: str = "flat",
     color_by: str = "auto",
-    colormap: str = "viridis",
+    colormap: str | None = None,
     value_range: Sequence[float] | None = None,
+    legend: bool = True,
     point_size: float = 3.0,
     background: str | Sequence[int] = "white",
     fov_deg: float = 30.0,
@@ -285,19 +384,32 @@ def render(
     """Render a mesh or point cloud headless.
 
     Args:
-        obj: a :class:`Mesh` (at least one face) or :class:`PointCloud` (at least one point).
+        obj: a :class:`Mesh` (at least one face of non-zero area) or :class:`PointCloud` (at
+            least one point).
         view: preset name, ``"az=<deg>,el=<deg>"`` or a :class:`View`; ignored with ``camera``.
         camera: render what this camera sees instead (its size unless width/height given).
-        width, height: image size in pixels; default 800 x 600 (or the camera's size).
-        up: world axis pointing up on screen: ``"+z"`` (default), ``"+y"``, ``"-y"``, ...
+        width, height: image size in pixels, legend included; default 800 x 600 (or the
+            camera's size, the legend then added at the right).
+        up: world axis pointing up on screen: ``"+z"`` (default), ``"+y"``, ``"-y"``, ...,
+            or ``"auto"``: chosen from ``source``'s file type and the data (see
+            :func:`meshwright.report.views.choose_up`; the choice is logged with
+            ``--verbose``).
+        source: the file ``obj`` was read from: a hint for ``up="auto"`` and named in errors.
         shading: ``"flat"`` (face normals) or ``"smooth"`` (vertex normals; the mesh's own
             if stored, else area-weighted), meshes only.
         color_by: ``"auto"`` (texture, else vertex colours / point colours, else grey for
             meshes and height for clouds), ``"texture"``, ``"vertex"`` / ``"colors"``,
             ``"grey"``, ``"height"`` (coordinate along ``up``) or the name of a scalar vertex,
             face or point attribute.
-        colormap: colormap for height/attribute colouring (see ``images.COLORMAPS``).
-        value_range: (low, high) for the colormap, in the attribute's unit; default min/max.
+        colormap: for height and attributes: a name from ``images.COLORMAPS`` (continuous,
+            with a colour bar), ``"categorical"`` (the label palette, with a legend), or None
+            (default: labels such as ``segment`` / ``cluster`` / ``scan`` / ``source``
+            categorical, everything else viridis).
+        value_range: (low, high) for a continuous colormap, in the attribute's unit; default
+            min/max.
+        legend: beside a colour-mapped picture, a colour bar with the value range and unit
+            (or the label legend); the picture keeps its size (the view gets narrower), a
+            camera render keeps its pixels (the legend is added at the right).
         point_size: splat diameter in pixels (point clouds).
         background: ``"white"``, ``"transparent"`` or an RGB triple (0..255).
         fov_deg: vertical field of view in degrees (perspective views).
@@ -308,8 +420,9 @@ def render(
         (h, w, 3) uint8 RGB, row 0 at the top; (h, w, 4) RGBA with a transparent background.
 
     Raises:
-        ValidationError: empty object, bad option. DependencyError: ``backend="egl"`` without
-        EGL.
+        ValidationError: empty cloud, mesh without faces or whose faces all have zero area,
+        bad option. BlankPictureError: nothing of the object is in view (a camera looking
+        away). DependencyError: ``backend="egl"`` without EGL.
     """
     if not isinstance(obj, Mesh | PointCloud):
         raise ValidationError(f"can render a Mesh or PointCloud, got {type(obj).__name__}")
@@ -320,14 +433,18 @@ def render(
     if not np.isfinite(point_size) or point_size <= 0:
         raise ValidationError(f"`point_size` must be > 0 pixels, got {point_size!r}")
     bg, transparent = _background(background)
-    if isinstance(obj, Mesh):
-        if obj.n_faces == 0:
-            raise ValidationError("nothing to render: got a mesh without faces")
-        points = obj.vertices[np.unique(obj.faces)]
+    points = _drawn_points(obj, source)
+    if str(up).strip().lower() == "auto":
+        up, why = choose_up(points, source, obj.meta)
+        progress.debug(f"up axis {up} (chosen automatically: {why})")
     else:
-        if len(obj) == 0:
-            raise ValidationError("nothing to render: got an empty point cloud")
-        points = obj.points
+        up = resolve_up(up)
+    colors: np.ndarray | None
+    if isinstance(obj, Mesh):
+        colors, textured, spec = _mesh_colors(obj, color_by, up, colormap, value_range)
+    else:
+        colors, spec = _cloud_colors(obj, color_by, up, colormap, value_range)
+        textured = False
     if camera is not None:
         if not isinstance(camera, Camera):
             raise ValidationError(
@@ -335,14 +452,21 @@ def render(
             )
         w = _size(width, camera.width, "width")
         h = _size(height, camera.height, "height")
-        V, P, w, h = camera_matrices(camera, _framing_points(points), width=w, height=h)
-        ortho = False
     else:
         w, h = _size(width, 800, "width"), _size(height, 600, "height")
+    panel_w = 0
+    if spec is not None and legend and h >= _LEGEND_MIN_HEIGHT:
+        panel_w = panel_width(spec, h, max_width=int(_LEGEND_MAX_SHARE * w))
+    carve = camera is None and panel_w and w - panel_w >= max(panel_w, 16)
+    view_w = w - panel_w if carve else w
+    if camera is not None:
+        V, P, view_w, h = camera_matrices(camera, _framing_points(points), width=w, height=h)
+        ortho = False
+    else:
         V, P, ortho = framed_matrices(
             _framing_points(points),
             parse_view(view),
-            width=w,
+            width=view_w,
             height=h,
             up=up,
             fov_deg=fov_deg,
@@ -351,41 +475,81 @@ def render(
     chosen = backend_for(backend)
     if isinstance(obj, Mesh):
         rgba = _render_mesh(
-            obj,
-            V,
-            P,
-            w,
-            h,
-            ortho,
-            chosen,
-            shading=shading,
-            color_by=color_by,
-            up=up,
-            colormap=colormap,
-            value_range=value_range,
+            obj, V, P, view_w, h, ortho, chosen, shading=shading, colors=colors, textured=textured
         )
     else:
-        colors = _cloud_colors(obj, color_by, up, colormap, value_range)
-        eye = _to_eye(V, obj.points)
-        if chosen == "egl":
-            rgba = gl.render_gl(
-                kind="points",
-                positions=eye,
-                colors=colors,
-                proj=P,
-                width=w,
-                height=h,
-                ortho=ortho,
-                point_size=point_size,
-            )
-        else:
-            clip = np.hstack([eye, np.ones((len(eye), 1))]) @ P.T
-            frags = raster.rasterize_points(clip, width=w, height=h, point_size=point_size)
-            rgba = np.zeros((h, w, 4))
-            hit = frags.index >= 0
-            rgba[hit, :3] = colors[frags.index[hit]]
-            rgba[hit, 3] = 1.0
-    return _compose(rgba, bg, transparent)
+        assert colors is not None
+        rgba = _render_points(obj.points, colors, V, P, view_w, h, ortho, chosen, point_size)
+    if not np.any(rgba[..., 3] > 0):
+        what = "mesh" if isinstance(obj, Mesh) else "point cloud"
+        where = "the camera's view" if camera is not None else "the view"
+        raise BlankPictureError(
+            f"{_prefix(source)}the picture would be blank: no part of the {what} lies inside "
+            f"{where} (everything is clipped)"
+        )
+    image = _compose(rgba, bg, transparent)
+    if panel_w and spec is not None:
+        panel_bg = np.round(bg * 255).astype(int) if not transparent else (255, 255, 255)
+        panel = draw_legend(spec, h, width=panel_w, background=tuple(panel_bg))
+        image = attach_panel(image, panel, transparent=transparent)
+    return image
+
+
+def _prefix(source: str | os.PathLike[str] | None) -> str:
+    return f"{source}: " if source is not None else ""
+
+
+def _drawn_points(obj: Mesh | PointCloud, source: str | os.PathLike[str] | None) -> np.ndarray:
+    """The points that will be drawn; a clear error when nothing would be."""
+    name = _prefix(source)
+    if isinstance(obj, PointCloud):
+        if len(obj) == 0:
+            raise ValidationError(f"{name}nothing to render: an empty point cloud (no points)")
+        return obj.points
+    if obj.n_faces == 0:
+        raise ValidationError(f"{name}nothing to render: got a mesh without faces")
+    points = obj.vertices[np.unique(obj.faces)]
+    tri = obj.vertices[obj.faces]
+    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    extent = float(np.ptp(points, axis=0).max()) if len(points) else 0.0
+    if not np.any(areas > 1e-12 * max(extent, 1e-300) ** 2):
+        raise ValidationError(
+            f"{name}nothing to render: all {obj.n_faces:,} faces of the mesh have zero area "
+            "(degenerate triangles)"
+        )
+    return points
+
+
+def _render_points(
+    points: np.ndarray,
+    colors: np.ndarray,
+    V: np.ndarray,
+    P: np.ndarray,
+    w: int,
+    h: int,
+    ortho: bool,
+    chosen: str,
+    point_size: float,
+) -> np.ndarray:
+    eye = _to_eye(V, points)
+    if chosen == "egl":
+        return gl.render_gl(
+            kind="points",
+            positions=eye,
+            colors=colors,
+            proj=P,
+            width=w,
+            height=h,
+            ortho=ortho,
+            point_size=point_size,
+        )
+    clip = np.hstack([eye, np.ones((len(eye), 1))]) @ P.T
+    frags = raster.rasterize_points(clip, width=w, height=h, point_size=point_size)
+    rgba = np.zeros((h, w, 4))
+    hit = frags.index >= 0
+    rgba[hit, :3] = colors[frags.index[hit]]
+    rgba[hit, 3] = 1.0
+    return rgba
 
 
 def _render_mesh(
@@ -398,12 +562,9 @@ def _render_mesh(
     chosen: str,
     *,
     shading: str,
-    color_by: str,
-    up: str,
-    colormap: str,
-    value_range: Sequence[float] | None,
+    colors: np.ndarray | None,
+    textured: bool,
 ) -> np.ndarray:
-    colors, textured = _mesh_colors(mesh, color_by, up, colormap, value_range)
     eye = _to_eye(V, mesh.vertices)[mesh.faces]  # (m, 3, 3)
     if shading == "flat":
         normals = np.repeat((mesh.face_normals() @ V[:3, :3].T)[:, None, :], 3, axis=1)

@@ -138,14 +138,24 @@ class RunOutput:
         self.images.append((str(caption), p))
         return p
 
-    def render(self, caption: str, obj: Any, name: str, **options: Any) -> Path:
+    def render(self, caption: str, obj: Any, name: str, **options: Any) -> Path | None:
         """Render a Mesh / PointCloud to ``name`` (a .png in the folder) and add it as a figure.
 
-        ``options`` go to :func:`meshwright.report.render.render_to_png` (view, up, ...).
+        ``options`` go to :func:`meshwright.report.render.render_to_png` (view, ``up``, which
+        may be ``"auto"``, colormap, ...). A picture that would be blank (nothing in view) is
+        not written: the report and the console get a warning instead, and None is returned.
         """
-        from meshwright.report.render import render_to_png
+        from meshwright.core import progress
+        from meshwright.report.render import BlankPictureError, render_to_png
 
-        return self.add_image(caption, render_to_png(obj, self.path(name), **options))
+        try:
+            path = render_to_png(obj, self.path(name), **options)
+        except BlankPictureError as exc:
+            message = f"{caption}: {exc}; the picture {name} was left out"
+            progress.warn(message)
+            self.add_warning(message)
+            return None
+        return self.add_image(caption, path)
 
     def add_metric(self, key: str, value: Any, *, unit: str | None = None) -> None:
         """Record one metric under a dotted key (``"icp.rms"``), as a quantity if ``unit``."""

@@ -24,7 +24,10 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -127,32 +130,113 @@ def parse_view(text: str | View) -> View:
     return View(values.get("az", 0.0), values.get("el", 0.0))
 
 
-Z_UP_SUFFIXES = (".las", ".laz", ".pcd", ".xyz", ".pts", ".csv", ".txt", ".cpts", ".e57")
+Z_UP_SUFFIXES = (".las", ".laz", ".e57")
 Y_UP_SUFFIXES = (".obj", ".glb", ".gltf")
+#: Fallbacks for data the checks leave undecided: PLY (Stanford scans) y-up, else z-up.
+Y_UP_FALLBACK_SUFFIXES = (".ply",)
+_MAX_UP_POINTS = 20_000
+_CONTACT = 0.03  # points within 3 % of the extent of the lowest one touch the ground
+_CLEAR_WIN = 1.5  # a footprint must beat the other by this factor to decide
+_PLY_WIN = 5.0  # ... and by this factor to overrule the y-up convention of PLY scans
+_MIN_SUPPORT = 0.02  # footprints below 2 % of the extent squared decide nothing
 
 
-def resolve_up(up: str, points: np.ndarray | None = None, source: object | None = None) -> str:
-    """The up axis to draw with: ``up`` itself, or for ``"auto"`` a choice from the data.
+def choose_up(
+    points: np.ndarray | None,
+    source: object | None = None,
+    meta: Mapping[str, Any] | None = None,
+) -> tuple[str, str]:
+    """The up axis for data whose file or caller does not state one, and why.
 
-    ``auto``: files whose convention is y-up (OBJ, glTF) give ``+y``; survey and scanner
-    formats (LAS/LAZ, PCD, XYZ/PTS/CSV) give ``+z``; anything else (PLY, in-memory data) gives
-    ``+z`` when the z extent is below half of the smaller horizontal extent (a terrain, a
-    relief, a plate), else ``+y`` (objects such as the Stanford bunny).
+    In order:
+
+    1. the file type: LAS/LAZ/E57 are z-up by definition, OBJ and glTF y-up;
+    2. survey coordinates (a centre more than 50 extents and 1000 units from the origin): +z;
+    3. an organised cloud in a camera frame (``meta["grid_shape"]`` and every point in front
+       of the camera, z > 0): -y (OpenCV camera, y down);
+    4. how the data would stand: of +z and +y, the axis along which it rests most stably on
+       its lowest points: the footprint (convex hull of the points within 3 % of the extent
+       above the lowest ones; a quarter of its area when the centroid is outside it) must be
+       at least 2 % of the extent squared and 1.5 times the other one (5 times for +z in a
+       PLY file: a range scan is a sheet seen along z). A terrain, or a floor with a ball on
+       it, rests flat on its up axis; the Stanford bunny on its feet (+y); a tower on its
+       base;
+    5. otherwise PLY files +y (the Stanford convention), anything else +z.
+
+    Args:
+        points: (n, 3) float64 points (a mesh's vertices), or None.
+        source: the file name the data came from (only its suffix is used), or None.
+        meta: the object's ``meta`` (``grid_shape`` marks an organised cloud).
+
+    Returns:
+        ``(axis, reason)``, e.g. ``("+y", "OBJ files are y-up")``.
     """
+    name = "" if source is None else str(source).lower()
+    kind = Path(name).suffix.lstrip(".").upper() or "these"
+    if name.endswith(Y_UP_SUFFIXES):
+        return "+y", f"{kind} files are y-up"
+    if name.endswith(Z_UP_SUFFIXES):
+        return "+z", f"{kind} files are z-up"
+    fallback = "+y" if name.endswith(Y_UP_FALLBACK_SUFFIXES) else "+z"
+    why_fallback = "PLY scans are y-up by convention" if fallback == "+y" else "z-up by default"
+    if points is None or len(points) < 4:
+        return fallback, why_fallback
+    pts = np.asarray(points, dtype=np.float64)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) < 4:
+        return fallback, why_fallback
+    pts = pts[:: max(1, len(pts) // _MAX_UP_POINTS)]
+    lo, hi = np.percentile(pts, [0.5, 99.5], axis=0)
+    extent = float(np.max(hi - lo))
+    if extent <= 0:
+        return fallback, why_fallback
+    centre = np.abs(0.5 * (lo + hi)).max()
+    if centre > 50.0 * extent and centre > 1000.0:
+        return "+z", "survey coordinates (far from the origin) are z-up"
+    if meta and meta.get("grid_shape") is not None and np.mean(pts[:, 2] > 0) > 0.99:
+        return "-y", "an organised cloud in a camera frame (y down)"
+    score = {"+z": _support(pts, 2, extent), "+y": _support(pts, 1, extent)}
+    for axis, other in (("+z", "+y"), ("+y", "+z")):
+        # a PLY range scan is a sheet seen along z: z must win clearly against PLY's +y
+        factor = _PLY_WIN if fallback == "+y" and axis == "+z" else _CLEAR_WIN
+        if score[axis] >= _MIN_SUPPORT and score[axis] > factor * score[other]:
+            return axis, f"the data rests on its lowest {axis[1]} points"
+    return fallback, why_fallback
+
+
+def _support(points: np.ndarray, axis: int, extent: float) -> float:
+    """Footprint area (in extent², a quarter if the centroid is outside it) of ``points``
+    resting on their lowest points along ``axis``."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    h = points[:, axis]
+    base = np.percentile(h, 0.5)
+    other = [i for i in range(3) if i != axis]
+    contact = points[h < base + _CONTACT * extent][:, other]
+    if len(contact) < 3:
+        return 0.0
+    try:
+        hull = ConvexHull(contact)
+    except (QhullError, ValueError):
+        return 0.0
+    area = float(hull.volume) / extent**2
+    centroid = points[:, other].mean(axis=0)
+    inside = bool(np.all(hull.equations[:, :2] @ centroid + hull.equations[:, 2] < 0))
+    return area if inside else 0.25 * area
+
+
+def resolve_up(
+    up: str,
+    points: np.ndarray | None = None,
+    source: object | None = None,
+    meta: Mapping[str, Any] | None = None,
+) -> str:
+    """The up axis to draw with: ``up`` itself (validated), or for ``"auto"``
+    :func:`choose_up`'s choice from the file type and the data."""
     if str(up).strip().lower() != "auto":
         up_basis(up)  # validates
-        return str(up)
-    suffix = "" if source is None else str(source).lower()
-    if suffix.endswith(Y_UP_SUFFIXES):
-        return "+y"
-    if suffix.endswith(Z_UP_SUFFIXES):
-        return "+z"
-    if points is None or len(points) < 3:
-        return "+z"
-    pts = np.asarray(points, dtype=np.float64)
-    lo, hi = np.percentile(pts, [1, 99], axis=0)
-    size = hi - lo
-    return "+z" if size[2] < 0.5 * min(size[0], size[1]) else "+y"
+        return str(up).strip()
+    return choose_up(points, source, meta)[0]
 
 
 def up_basis(up: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
