@@ -152,7 +152,9 @@ def test_cli_synthetic_one_command(tmp_path: Path) -> None:
     app = typer.Typer()
     register(app)
     cfg = tmp_path / "cfg.json"
-    cfg.write_text(json.dumps({"poisson_beside": False, "render": False, "refine": "seed"}))
+    cfg.write_text(
+        json.dumps({"poisson_beside": False, "render": False, "refine": "joint-bilateral"})
+    )
     out = tmp_path / "run"
     result = CliRunner().invoke(
         app, ["run", "--synthetic", "--out", str(out), "--config", str(cfg), "--no-icp"]
@@ -163,7 +165,7 @@ def test_cli_synthetic_one_command(tmp_path: Path) -> None:
     assert metrics["mesh"]["reliability"] >= 0.95
     assert _value(metrics["accuracy"]["merged_cloud"]["rms"]) < 0.004
     recorded = json.loads((out / "config.json").read_text())["config"]
-    assert recorded["refine"] == "seed" and recorded["icp"] is False
+    assert recorded["refine"] == "joint-bilateral" and recorded["icp"] is False
     assert not (out / "mesh_poisson.ply").exists()
 
 
@@ -301,9 +303,10 @@ def test_bad_settings_raise_config_errors(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="square_size"):
         build_config(cfg, {})
     assert build_config(cfg, {"square_size": 0.03}).square_size == 0.03  # options win
-    seed = build_config(None, {"refine": "wls"}, preset="seed")
+    seed = build_config(None, {"refine": "wls"}, preset="paper")
     assert seed.mask_method == "canny" and seed.min_reliability == 0.0 and seed.refine == "wls"
-    assert StereoConfig.preset("seed") == StereoConfig(**PRESETS["seed"])
+    assert StereoConfig.preset("seed") == StereoConfig(**PRESETS["paper"]), "old name kept"
+    assert StereoConfig(refine="seed").refine == "joint-bilateral", "old name kept"
     with pytest.raises(ConfigError, match="unknown"):
         build_config(None, {}, preset="fancy")
     app = typer.Typer()

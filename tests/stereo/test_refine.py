@@ -32,14 +32,14 @@ def test_seed_smoothing_averages_valid_neighbours_only() -> None:
     d = np.full((20, 20), 7.0, np.float32)
     d[5, 5] = np.nan
     d[:, 15:] = np.nan
-    res = refine_disparity(d, img, method="seed")
+    res = refine_disparity(d, img, method="joint-bilateral")
     assert res.disparity[5, 5] == pytest.approx(7.0, abs=1e-4)
     assert np.isnan(res.disparity[10, 19])  # beyond the window: stays a hole
     assert res.filled[5, 5] and not res.filled[0, 0]
     assert res.density < 1.0
 
 
-@pytest.mark.parametrize("method", [m for m in METHODS if m != "seed"])
+@pytest.mark.parametrize("method", [m for m in METHODS if m != "joint-bilateral"])
 def test_every_dense_method_fills_and_stays_accurate(method: str) -> None:
     left, right, gt, occluded = planes_pair()
     result = stereo_disparity(left, right, max_disparity=30, refine=method)  # type: ignore[arg-type]

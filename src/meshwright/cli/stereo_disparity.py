@@ -1,7 +1,10 @@
 """``meshwright stereo disparity``: disparity map of a rectified pair, written as PFM.
 
-The command parses options, calls :func:`meshwright.stereo.refine.stereo_disparity` and writes
-the left-view disparity atomically as float32 PFM with ``+inf`` for invalid pixels.
+The command parses options, refuses a maximum disparity of the image width or more and SGBM
+settings whose estimated memory exceeds the budget (``--memory``;
+:func:`meshwright.stereo.sgm.check_sgbm_resources`) before matching, calls
+:func:`meshwright.stereo.refine.stereo_disparity`, writes the left-view disparity atomically as
+float32 PFM with ``+inf`` for invalid pixels and OUT-stem.metrics.json beside it.
 """
 
 from __future__ import annotations
@@ -16,8 +19,8 @@ from meshwright.cli import common
 from meshwright.core.errors import ValidationError
 
 _METHOD_HELP = (
-    "Refinement: wls (default), fgs, wmf, bilateral, fill (hole filling only), or seed "
-    "(eq. 8 joint bilateral, not dense)."
+    "Refinement: wls (default), fgs, wmf, bilateral, fill (hole filling only), or "
+    "joint-bilateral (colour-weighted average of the reliable neighbours, not dense)."
 )
 _MODE_HELP = "SGBM path mode: 3way (default), hh (8 paths, slower), sgbm, hh4."
 
@@ -53,7 +56,12 @@ def register(app: typer.Typer) -> None:
         from meshwright.io._images import read_texture
         from meshwright.io.pfm import write_disparity_pfm
         from meshwright.stereo.refine import METHODS, stereo_disparity
-        from meshwright.stereo.sgm import MODES
+        from meshwright.stereo.sgm import (
+            MODES,
+            check_disparity_limit,
+            check_sgbm_resources,
+            derive_sgm_params,
+        )
 
         if method not in METHODS:
             raise ValidationError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -65,19 +73,51 @@ def register(app: typer.Typer) -> None:
                 f"{left} is {left_img.shape[1]}x{left_img.shape[0]} but {right} is "
                 f"{right_img.shape[1]}x{right_img.shape[0]}: a rectified pair has one size"
             )
+        params = None
+        if max_disparity is not None:
+            option = f"--max-disparity {max_disparity}"
+            check_disparity_limit(left_img.shape[1], max_disparity, option="--max-disparity")
+            params = derive_sgm_params(
+                left_img,
+                right_img,
+                max_disparity=max_disparity,
+                mode=mode,  # type: ignore[arg-type]
+            )
+            check_sgbm_resources(
+                left_img.shape,
+                params,
+                option=option if mode == "3way" else f"{option} --mode {mode}",
+            )
         result = stereo_disparity(
             left_img,
             right_img,
-            max_disparity=max_disparity,
+            params=params,
             mode=mode,  # type: ignore[arg-type]
             refine=None if no_refine else method,  # type: ignore[arg-type]
         )
         write_disparity_pfm(out, result.disparity)
         p = result.raw.params
         density = float(np.isfinite(result.disparity).mean())
+        reliable = float(result.masks.reliable.mean())
+        common.write_output_metrics(
+            out,
+            "disparity",
+            {
+                "min_disparity": p.min_disparity,
+                "max_disparity": p.min_disparity + p.num_disparities - 1,
+                "num_disparities": p.num_disparities,
+                "block_size": p.block_size,
+                "mode": p.mode,
+                "refine": None if no_refine else method,
+                "reliable_share": reliable,
+                "density": density,
+                "width": int(left_img.shape[1]),
+                "height": int(left_img.shape[0]),
+            },
+            command_name="stereo disparity",
+        )
         info(
             f"disparities {p.min_disparity}..{p.min_disparity + p.num_disparities - 1} px, "
-            f"block {p.block_size}, reliable {result.masks.reliable.mean():.1%}, "
-            f"density {density:.1%}"
+            f"block {p.block_size}, reliable {reliable:.1%}, density {density:.1%}"
         )
         info(f"wrote {out}")

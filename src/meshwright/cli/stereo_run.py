@@ -17,7 +17,8 @@ import typer
 from meshwright.cli import common
 from meshwright.core.errors import ConfigError
 
-_RUN_HELP = """Reconstruct a measured mesh from a stereo rig (seed 003), with a report.
+_RUN_HELP = """Reconstruct a measured mesh from a stereo rig (Zhang calibration, rectification, SGM,
+reprojection, ICP merge, Delaunay/Poisson meshing), with a report.
 
 Folder layout (k = camera index, left to right; pairs are cameras k and k+1):
 
@@ -96,7 +97,12 @@ def register(app: typer.Typer) -> None:
         ] = None,
         preset: Annotated[
             str,
-            typer.Option("--preset", help="default (measured best steps) or seed (seed 003)."),
+            typer.Option(
+                "--preset",
+                help="default (the measured best steps) or paper (the published face "
+                "reconstruction method's own steps: Canny mask, joint bilateral refinement, "
+                "point-to-point ICP, no remeshing).",
+            ),
         ] = "default",
         synthetic: Annotated[
             bool,
@@ -117,14 +123,17 @@ def register(app: typer.Typer) -> None:
         ] = None,
         refine: Annotated[
             str | None,
-            typer.Option("--refine", help="seed, bilateral (default), wmf, wls, fgs, fill, none."),
+            typer.Option(
+                "--refine",
+                help="joint-bilateral, bilateral (default), wmf, wls, fgs, fill or none.",
+            ),
         ] = None,
         mask: Annotated[
             str | None,
-            typer.Option("--mask", help="canny (seed), disparity, grabcut (default), none."),
+            typer.Option("--mask", help="canny, disparity, grabcut (default) or none."),
         ] = None,
         mesh: Annotated[
-            str | None, typer.Option("--mesh", help="delaunay (seed, default) or poisson.")
+            str | None, typer.Option("--mesh", help="delaunay (default) or poisson.")
         ] = None,
         no_icp: Annotated[
             bool, typer.Option("--no-icp", help="Keep the calibrated pair poses.")
@@ -162,7 +171,10 @@ def register(app: typer.Typer) -> None:
         inputs = StereoInputs.discover(images, boards=boards, rig=rig)
         result = run_stereo(cfg, inputs, out)
         m = result.metrics
-        typer.echo(f"mesh: {out / 'mesh.ply'} (eq. 14 reliability {m['mesh']['reliability']:.3f})")
+        typer.echo(
+            f"mesh: {out / 'mesh.ply'} (reliability {m['mesh']['reliability']:.3f}: share of "
+            f"triangles with a minimum angle >= {cfg.angle_threshold_deg:g} deg)"
+        )
         if "accuracy" in m:
             rms = m["accuracy"]["merged_cloud"]["rms"]["value"]
             typer.echo(f"merged cloud RMS error against the truth: {rms:.6g} {cfg.unit}")
@@ -178,7 +190,7 @@ def register(app: typer.Typer) -> None:
         height: Annotated[int, typer.Option("--height", min=48, help="Image height, px.")] = 360,
         views: Annotated[int, typer.Option("--views", min=3, help="Chessboard poses.")] = 8,
     ) -> None:
-        """Write a synthetic seed-003 capture: boards/, images/, ground truth (metres)."""
+        """Write a synthetic three-camera stereo capture: boards/, images/, ground truth (m)."""
         from meshwright.core.progress import info
         from meshwright.synth.stereo_dataset import write_stereo_dataset
 

@@ -51,7 +51,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from meshwright.core.camera import Camera
 from meshwright.core.errors import (
@@ -91,19 +91,23 @@ class StereoConfig(BaseModel):
         "auto", description="Largest disparity searched, px, or 'auto' (from the images)."
     )
     sgm_mode: Literal["3way", "hh", "sgbm", "hh4"] = Field("3way", description="SGBM paths.")
-    refine: Literal["seed", "bilateral", "wmf", "wls", "fgs", "fill", "none"] = Field(
+    refine: Literal["joint-bilateral", "bilateral", "wmf", "wls", "fgs", "fill", "none"] = Field(
         "bilateral",
-        description="Disparity refinement: 'seed' is eq. 8 (joint bilateral over the reliable "
-        "pixels, not dense); 'bilateral' (default) fills holes first, then eq. 8; 'wls' is best "
+        description="Disparity refinement: 'joint-bilateral' averages the reliable neighbours "
+        "(colour-weighted, not dense); 'bilateral' (default) fills holes first, then the same "
+        "joint bilateral filter; 'wmf' weighted median, 'fgs' fast global smoother; 'wls' is best "
         "for Middlebury bad-2 but smooths depth here (synthetic face: point RMS 1.9 mm against "
         "0.8 mm); 'none' keeps the checked raw map.",
     )
     normalization: Literal["meanstd", "histogram", "quantile", "none"] = Field(
-        "meanstd", description="Colour normalisation: 'meanstd' is the seed's eq. 4-6."
+        "meanstd",
+        description="Colour normalisation to the middle image: 'meanstd' (mean and standard "
+        "deviation per channel), 'histogram' (CDF matching), 'quantile', 'none'.",
     )
     mask_method: Literal["canny", "disparity", "grabcut", "none"] = Field(
         "grabcut",
-        description="Mask that selects the object's pixels: 'canny' (the seed), 'disparity' "
+        description="Mask that selects the object's pixels: 'canny' (edges + morphology), "
+        "'disparity' "
         "(stands out of the background plane), 'grabcut' (seeded from 'disparity'), 'none'.",
     )
     mask_threshold: float = Field(
@@ -114,9 +118,9 @@ class StereoConfig(BaseModel):
         description="Pixels reprojected inside the mask: 'all' (refined, holes filled) or "
         "'reliable' (only those that passed the reliability tests).",
     )
-    icp: bool = Field(True, description="Refine the calibrated pair poses by ICP (eq. 12).")
+    icp: bool = Field(True, description="Refine the calibrated pair poses by ICP.")
     icp_method: Literal["point_to_point", "point_to_plane"] = Field(
-        "point_to_plane", description="ICP error: eq. 12 point-to-point, or point-to-plane."
+        "point_to_plane", description="ICP error: point-to-point or point-to-plane."
     )
     icp_max_distance: float | Literal["auto"] = Field(
         "auto", description="ICP capture radius, `unit`; 'auto' = 4 x the point spacing."
@@ -127,12 +131,12 @@ class StereoConfig(BaseModel):
     outlier_k: int = Field(20, ge=1, description="Statistical outlier removal: neighbours.")
     outlier_std_ratio: float = Field(2.0, gt=0, description="Outlier threshold, std units.")
     mesh_method: Literal["delaunay", "poisson"] = Field(
-        "delaunay", description="Mesh written as mesh.ply: 'delaunay' (the seed) or 'poisson'."
+        "delaunay", description="Mesh written as mesh.ply: 'delaunay' (2.5D) or 'poisson'."
     )
     poisson_beside: bool = Field(True, description="Also build the other mesh, for comparison.")
     grid_resolution: float | Literal["auto", "none"] = Field(
         "auto",
-        description="Seed's resolution sieve before Delaunay (grid cell in the view plane, "
+        description="Resolution sieve before Delaunay (grid cell in the view plane, "
         "`unit`); 'auto' = 1.5 x spacing, 'none' keeps every point.",
     )
     max_edge: float | Literal["auto", "none"] = Field(
@@ -141,10 +145,18 @@ class StereoConfig(BaseModel):
         "(4 x left holes where steep, noisy slopes stretch triangles).",
     )
     angle_threshold_deg: float = Field(
-        30.0, gt=0, le=60, description="Eq. 14 minimum-angle threshold, degrees (seed: 30)."
+        30.0,
+        gt=0,
+        le=60,
+        description="Mesh reliability counts triangles whose minimum angle is at least this, "
+        "degrees.",
     )
     min_reliability: float = Field(
-        0.95, ge=0, le=1, description="Remesh the Delaunay mesh when eq. 14 is below this."
+        0.95,
+        ge=0,
+        le=1,
+        description="Remesh the Delaunay mesh when its reliability (share of triangles with a "
+        "minimum angle >= the threshold) is below this.",
     )
     remesh_feature_deg: float = Field(
         180.0,
@@ -163,6 +175,11 @@ class StereoConfig(BaseModel):
     rectify_alpha: float = Field(0.0, ge=0, le=1, description="Rectification free scaling.")
     render: bool = Field(True, description="Render the cloud and mesh pictures of the report.")
 
+    @field_validator("refine", mode="before")
+    @classmethod
+    def _refine_alias(cls, value: Any) -> Any:
+        return {"seed": "joint-bilateral"}.get(value, value)
+
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> StereoConfig:
         """A named preset (:data:`PRESETS`) with ``overrides`` on top.
@@ -170,24 +187,27 @@ class StereoConfig(BaseModel):
         Raises:
             ConfigError: unknown preset name.
         """
+        name = PRESET_ALIASES.get(name, name)
         if name not in PRESETS:
             raise ConfigError(f"unknown stereo preset {name!r}; choose one of {sorted(PRESETS)}")
         return cls(**{**PRESETS[name], **overrides})
 
 
-#: Named settings. ``seed``: seed 003 as it describes itself (Canny mask, eq. 8 smoothing of the
-#: reliable pixels, point-to-point ICP of eq. 12, no remeshing); ``default``: the measured
+#: Named settings. ``paper``: seed 003 as it describes itself (Canny mask, eq. 8 smoothing of
+#: the reliable pixels, point-to-point ICP of eq. 12, no remeshing); ``default``: the measured
 #: better steps (GrabCut mask, hole filling + joint bilateral, remeshing below 0.95).
 PRESETS: dict[str, dict[str, Any]] = {
     "default": {},
-    "seed": {
+    "paper": {
         "mask_method": "canny",
-        "refine": "seed",
+        "refine": "joint-bilateral",
         "normalization": "meanstd",
         "icp_method": "point_to_point",
         "min_reliability": 0.0,
     },
 }
+#: Older preset names still accepted.
+PRESET_ALIASES: dict[str, str] = {"seed": "paper"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -550,7 +570,9 @@ def _summarise(run: Any, metrics: dict[str, Any], config: StereoConfig) -> None:
         if isinstance(block, dict) and "rms" in block:
             run.add_summary(f"{name} point error RMS vs truth", block["rms"])
     run.add_summary(
-        f"mesh ({config.mesh_method}) reliability, eq. 14", metrics["mesh"]["reliability"]
+        f"mesh ({config.mesh_method}) reliability: share of triangles with a minimum angle >= "
+        f"{config.angle_threshold_deg:g} deg",
+        metrics["mesh"]["reliability"],
     )
 
 
@@ -600,7 +622,7 @@ def run_stereo(config: StereoConfig, inputs: StereoInputs, out_dir: str | Path) 
         pipeline="stereo",
         config=config,
         command=sys.argv,
-        title="meshwright stereo: chessboards and stereo pairs to a measured mesh (seed 003)",
+        title="meshwright stereo: chessboards and stereo pairs to a measured mesh",
     ) as run:
         run.add_input("images", [str(p) for p in paths])
         run.add_input("boards", None if inputs.boards is None else str(inputs.boards))
@@ -672,7 +694,7 @@ def run_stereo(config: StereoConfig, inputs: StereoInputs, out_dir: str | Path) 
             if "delaunay" in meshes and config.mesh_method != "delaunay":
                 save(meshes["delaunay"], run.path("mesh_delaunay.ply"))
             if mesh_metrics.get("delaunay", {}).get("remeshed"):
-                save(meshes["delaunay_seed"], run.path("mesh_delaunay_seed.ply"))
+                save(meshes["delaunay_as_built"], run.path("mesh_delaunay_as_built.ply"))
             if mesh_metrics.get("poisson", {}).get("remeshed"):
                 save(meshes["poisson_raw"], run.path("mesh_poisson_raw.ply"))
 

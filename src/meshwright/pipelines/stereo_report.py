@@ -402,10 +402,10 @@ def write_quality_pictures(
     from meshwright.report.images import save_image
 
     hist = run.path("quality_min_angle.png")
-    shown = {n: meshes[n] for n in ("delaunay_seed", "delaunay", "poisson") if n in meshes}
+    shown = {n: meshes[n] for n in ("delaunay_as_built", "delaunay", "poisson") if n in meshes}
     picture = min_angle_histogram_image(shown, angle_threshold_deg=angle_threshold_deg)
     run.add_image(
-        "minimum triangle angle per mesh (eq. 14 threshold marked)", save_image(picture, hist)
+        "minimum triangle angle per mesh (reliability threshold marked)", save_image(picture, hist)
     )
     if not render:
         return
@@ -498,7 +498,7 @@ def build_meshes(
         spacing: the cloud's point spacing, its unit ("auto" settings scale with it).
 
     Returns:
-        (meshes by name: ``delaunay_seed``, ``delaunay``, ``poisson`` as built, metrics,
+        (meshes by name: ``delaunay_as_built``, ``delaunay``, ``poisson`` as built, metrics,
         warnings).
     """
     from meshwright.cloud.downsample import grid_downsample
@@ -530,7 +530,7 @@ def build_meshes(
             "points": len(sieved),
             "removed_long_edges": int(mesh.meta.get("removed_max_edge", 0)),
         }
-        meshes["delaunay_seed"] = mesh
+        meshes["delaunay_as_built"] = mesh
         final = quality_checked(mesh, "Delaunay", config, spacing, entry, warnings)
         meshes["delaunay"] = final
         metrics["delaunay"] = entry

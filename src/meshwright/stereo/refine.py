@@ -2,9 +2,10 @@
 
 Methods (``method=``):
 
-- ``"seed"``: eq. 8 as the seed describes it: a normalised joint bilateral average over the
-  reliable neighbours, ``D'(p) = sum D(q) W(p, q) / sum W(p, q)`` with ``W`` a spatial Gaussian
-  times a colour-similarity Gaussian on the left image. It fills only holes narrower than its
+- ``"joint-bilateral"`` (alias ``"seed"``): eq. 8 as the seed describes it: a normalised
+  joint bilateral average over the reliable neighbours,
+  ``D'(p) = sum D(q) W(p, q) / sum W(p, q)`` with ``W`` a spatial Gaussian times a
+  colour-similarity Gaussian on the left image. It fills only holes narrower than its
   window; wider ones stay NaN (the seed's maps are not dense).
 - ``"bilateral"``, ``"wmf"``, ``"wls"``, ``"fgs"``: first :func:`fill_holes` (every hole takes
   the smaller, background, disparity of its row neighbours: occluded pixels belong to the far
@@ -39,8 +40,10 @@ from meshwright.stereo.sgm import (
     to_opencv,
 )
 
-RefineMethod = Literal["seed", "bilateral", "wmf", "wls", "fgs", "fill"]
-METHODS: tuple[str, ...] = ("seed", "bilateral", "wmf", "wls", "fgs", "fill")
+RefineMethod = Literal["joint-bilateral", "bilateral", "wmf", "wls", "fgs", "fill", "seed"]
+METHODS: tuple[str, ...] = ("joint-bilateral", "bilateral", "wmf", "wls", "fgs", "fill")
+#: Older names still accepted: ``seed`` was the joint bilateral average of the reliable pixels.
+METHOD_ALIASES: dict[str, str] = {"seed": "joint-bilateral"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,7 +51,7 @@ class RefineResult:
     """A refined disparity map.
 
     Attributes:
-        disparity: (h, w) float32 px; NaN only where ``method="seed"`` could not fill.
+        disparity: (h, w) float32 px; NaN only where ``"joint-bilateral"`` could not fill.
         filled: (h, w) bool, pixels that had no reliable disparity and got one.
         method: the method used.
     """
@@ -199,7 +202,7 @@ def refine_disparity(
             unclipped.
 
     Returns:
-        RefineResult (float32 px; dense except for ``"seed"``).
+        RefineResult (float32 px; dense except for ``"joint-bilateral"``).
 
     Raises:
         ValidationError: bad arrays or an unknown method.
@@ -207,12 +210,13 @@ def refine_disparity(
     """
     d, img = _check_inputs(disparity, image)
     assert img is not None
+    method = METHOD_ALIASES.get(method, method)  # type: ignore[assignment]
     if method not in METHODS:
         raise ValidationError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
     holes = ~np.isfinite(d)
     if holes.all():
         raise DegenerateGeometryError("no disparity found: every pixel is unreliable")
-    if method == "seed":
+    if method == "joint-bilateral":
         out = seed_smoothing(
             d,
             img,
