@@ -57,7 +57,7 @@ def test_quality_writes_the_json_keys(app: typer.Typer, sphere_file, tmp_path: P
     assert report["n_boundary_loops"] == 0 and report["is_manifold"] is True
     assert report["euler_characteristic"] == 2
     assert set(report["min_angle_deg"]) >= {"p0", "p1", "p5", "p25", "p50", "mean"}
-    assert "deviation_rms" not in report
+    assert "deviation_hausdorff" not in report and "deviation" not in report
     assert "reliability" in text and "manifold True" in text and str(out) in text
 
 
@@ -83,12 +83,15 @@ def test_quality_with_a_reference_cloud_and_threshold(
         ],
     )
     report = json.loads(out.read_text())
-    assert report["deviation_rms"] == pytest.approx(0.02, rel=1e-3)
-    assert report["deviation_max"] == pytest.approx(0.02, rel=1e-3)
+    for name in ("to_reference", "from_reference"):
+        assert report[f"deviation_{name}_rms"] == pytest.approx(0.02, rel=1e-3)
+        assert report[f"deviation_{name}_max"] == pytest.approx(0.02, rel=1e-3)
+    assert report["deviation_hausdorff"] == pytest.approx(0.02, rel=1e-3)
     assert report["angle_threshold_deg"] == pytest.approx(55)
     assert report["reliability"] < 0.9  # icosphere angles ~ 50-60 degrees
     assert report["unit"] == "m" and report["deviation"]["reference_kind"] == "cloud"
-    assert "deviation from reference: RMS 0.02 m" in text
+    assert "deviation mesh -> reference: RMS 0.02 m" in text
+    assert "deviation reference -> mesh: RMS 0.02 m" in text
 
 
 def test_remesh_command_saves_mesh_and_metrics(app: typer.Typer, tmp_path: Path) -> None:
@@ -104,8 +107,11 @@ def test_remesh_command_saves_mesh_and_metrics(app: typer.Typer, tmp_path: Path)
     assert metrics["n_faces_after"] == remeshed.n_faces
     assert metrics["reliability_after"] > 0.9 > metrics["reliability_before"]
     assert metrics["iterations"] == 6 and metrics["unit"] == "m"
-    assert metrics["deviation_rms"] < 1e-4
+    assert metrics["deviation_to_reference_rms"] < 1e-4
+    assert metrics["deviation"]["from_reference"]["max"] == metrics["deviation_from_reference_max"]
     assert "reliability" in text
+    assert "new mesh -> input: RMS" in text and "input -> new mesh: RMS" in text
+    assert "Hausdorff" in text
     out2 = tmp_path / "coarse.ply"
     _run(app, ["mesh", "remesh", str(src), "--out", str(out2), "--target-edge", "0.2"])
     assert load(out2).n_faces < remeshed.n_faces / 4
@@ -125,3 +131,19 @@ def test_bad_input_raises_meshwright_errors(app: typer.Typer, tmp_path: Path) ->
     assert not (tmp_path / "q.json").exists()
     result = CliRunner().invoke(app, ["quality", str(broken), "--angle-threshold", "70"])
     assert result.exit_code == 2  # typer's own usage error: missing --json / out of range
+
+
+def test_remesh_refuses_a_tiny_target_edge_before_any_work(
+    app: typer.Typer, sphere_file, tmp_path: Path
+) -> None:
+    path, _ = sphere_file  # unit sphere, 1280 faces
+    out = tmp_path / "tiny.ply"
+    with pytest.raises(MeshwrightError) as err:
+        _run(app, ["mesh", "remesh", str(path), "--out", str(out), "--target-edge", "1e-5"])
+    text = str(err.value)
+    assert text.startswith("--target-edge 1e-05 m")
+    assert "use --target-edge of at least" in text and "mean edge is" in text
+    assert not out.exists() and not out.with_name("tiny.metrics.json").exists()
+    args = ["mesh", "remesh", str(path), "--out", str(out), "--target-edge", "0.05"]
+    with pytest.raises(MeshwrightError, match=r"more than the limit of 2,000 \(set with --max-f"):
+        _run(app, [*args, "--max-faces", "2000"])

@@ -120,3 +120,29 @@ def test_errors(root: typer.Typer, pair: tuple[Path, Path, Path], tmp_path: Path
     )
     assert isinstance(res.exception, ValidationError) and "must match" in str(res.exception)
     assert not js.exists()
+
+
+def test_huge_max_disparity_and_memory_are_refused_before_matching(
+    root: typer.Typer, pair: tuple[Path, Path, Path], tmp_path: Path
+) -> None:
+    from meshwright.core.errors import ResourceError
+
+    left, right, _ = pair  # 224 x 160
+    out = tmp_path / "d.pfm"
+    args = ["stereo", "disparity", str(left), str(right), "--out", str(out)]
+    res = CliRunner().invoke(root, [*args, "--max-disparity", "100000"])
+    assert isinstance(res.exception, ValidationError)
+    assert str(res.exception).startswith("--max-disparity 100000 px is not below the image width")
+    res = CliRunner().invoke(
+        root, [*args, "--max-disparity", "150", "--mode", "hh", "--memory", "20M"]
+    )
+    assert isinstance(res.exception, ResourceError)
+    text = str(res.exception)
+    assert text.startswith("--max-disparity 150 --mode hh: SGBM (hh) on 224x160 px images")
+    assert "budget 20.0 MiB, set with --memory" in text and "--mode 3way" in text
+    assert not out.exists()
+    res = CliRunner().invoke(root, [*args, "--max-disparity", "30"])
+    assert res.exit_code == 0, res.output
+    metrics = json.loads(out.with_name("d.metrics.json").read_text())
+    assert metrics["command"] == "stereo disparity" and metrics["status"] == "ok"
+    assert metrics["disparity"]["max_disparity"] == 31 and metrics["disparity"]["density"] == 1.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -34,12 +35,12 @@ def _sphere(radius: float) -> Mesh:
 def test_mesh_against_itself_is_zero() -> None:
     sphere = _sphere(1.0)
     dev = mesh_deviation(sphere, sphere)
-    assert dev.rms == pytest.approx(0.0, abs=1e-6) and dev.hausdorff == pytest.approx(0, abs=1e-6)
-    assert dev.reference_kind == "mesh" and dev.primary == "forward"
+    assert dev.to_reference.rms == pytest.approx(0.0, abs=1e-6)
+    assert dev.hausdorff == pytest.approx(0, abs=1e-6) and dev.reference_kind == "mesh"
     cloud_dev = mesh_deviation(sphere, sphere.to_pointcloud())
-    assert cloud_dev.reference_kind == "cloud" and cloud_dev.primary == "backward"
-    assert cloud_dev.rms == pytest.approx(0.0, abs=1e-6)
-    assert cloud_dev.forward["max"] == 0.0  # every vertex is a reference point
+    assert cloud_dev.reference_kind == "cloud"
+    assert cloud_dev.from_reference.rms == pytest.approx(0.0, abs=1e-6)
+    assert cloud_dev.to_reference.max == 0.0  # every vertex is a reference point
 
 
 @pytest.mark.parametrize("shift", [1e-4, 0.01, 0.3])
@@ -48,28 +49,61 @@ def test_shifted_copy_deviates_by_the_shift(shift: float) -> None:
     moved = plane.replace(vertices=plane.vertices + np.array([0.0, 0.0, shift]))
     for reference in (moved, moved.to_pointcloud()):
         dev = mesh_deviation(plane, reference, bins=10)
-        for stats in (dev.forward, dev.backward):
-            assert stats["rms"] == pytest.approx(shift, rel=1e-5)
-            assert stats["max"] == pytest.approx(shift, rel=1e-5)
-            assert stats["count"] == plane.n_vertices
-        assert dev.rms == pytest.approx(shift, rel=1e-5)
-        assert dev.mean == pytest.approx(shift, rel=1e-5)
-        assert dev.hausdorff == pytest.approx(shift, rel=1e-5) and dev.max == dev.hausdorff
-        assert sum(dev.histogram_counts) == plane.n_vertices
-        assert len(dev.histogram_edges) == 11 and dev.histogram_edges[0] == 0.0
+        for stats in (dev.to_reference, dev.from_reference):
+            assert stats.rms == pytest.approx(shift, rel=1e-5)
+            assert stats.mean == pytest.approx(shift, rel=1e-5)
+            assert stats.max == pytest.approx(shift, rel=1e-5)
+            assert stats.count == plane.n_vertices
+            assert sum(stats.histogram_counts) == plane.n_vertices
+            assert len(stats.histogram_edges) == 11 and stats.histogram_edges[0] == 0.0
+        assert dev.hausdorff == pytest.approx(shift, rel=1e-5)
+
+
+def test_plane_against_a_smaller_offset_patch_the_directions_differ() -> None:
+    """A 2 x 2 plane at z = 0 against a 1 x 1 patch at z = 0.1 over its middle: every patch
+    point is 0.1 above the plane (from_reference), while the plane's vertices outside the
+    patch's footprint are sqrt(d_xy^2 + 0.1^2) from it (to_reference)."""
+    plane = _plane(21, 2.0)  # vertices every 0.1 over [0, 2]^2
+    patch = _plane(11, 1.0)
+    patch = patch.replace(vertices=patch.vertices + np.array([0.5, 0.5, 0.1]))
+    dev = mesh_deviation(plane, patch, bins=8)
+    v = plane.vertices
+    gap = np.clip(np.maximum(0.5 - v[:, :2], v[:, :2] - 1.5), 0.0, None)
+    expected = np.sqrt((gap**2).sum(axis=1) + 0.1**2)
+    to_ref, from_ref = dev.to_reference, dev.from_reference
+    assert to_ref.count == 441 and from_ref.count == 121
+    assert to_ref.max == pytest.approx(np.sqrt(0.5 + 0.01), rel=1e-5)  # the plane's corner
+    assert to_ref.rms == pytest.approx(np.sqrt(np.mean(expected**2)), rel=1e-5)
+    assert to_ref.mean == pytest.approx(expected.mean(), rel=1e-5)
+    for key in ("rms", "mean", "max", "median"):
+        assert getattr(from_ref, key) == pytest.approx(0.1, rel=1e-5)
+    assert dev.hausdorff == to_ref.max
+    # the histograms span each direction's own range
+    assert to_ref.histogram_edges[-1] == pytest.approx(to_ref.max)
+    assert from_ref.histogram_edges[-1] == pytest.approx(0.1, rel=1e-5)
+    # swapping the roles swaps the directions
+    swapped = mesh_deviation(patch, plane, bins=8)
+    assert swapped.to_reference.rms == pytest.approx(from_ref.rms, rel=1e-5)
+    assert swapped.from_reference.max == pytest.approx(to_ref.max, rel=1e-5)
+    flat = dev.flat_metrics()
+    assert flat["deviation_to_reference_max"] == pytest.approx(to_ref.max)
+    assert flat["deviation_from_reference_rms"] == pytest.approx(0.1, rel=1e-5)
+    assert flat["deviation_hausdorff"] == dev.hausdorff
+    text = dev.summary("m")
+    assert text.startswith("mesh -> reference: RMS ") and "reference -> mesh: RMS 0.1 m" in text
 
 
 def test_concentric_spheres_and_the_two_directions() -> None:
     inner, outer = _sphere(1.0), _sphere(1.1)
     dev = mesh_deviation(inner, outer)
     # vertices lie on the spheres; faceting puts triangle interiors up to ~1e-3 inside
-    assert dev.forward["median"] == pytest.approx(0.1, abs=2e-3)
-    assert dev.backward["median"] == pytest.approx(0.1, abs=2e-3)
-    # a partial reference: the backward direction only sees what the reference covers
+    assert dev.to_reference.median == pytest.approx(0.1, abs=2e-3)
+    assert dev.from_reference.median == pytest.approx(0.1, abs=2e-3)
+    # a partial reference: from_reference only sees what the reference covers
     cap = outer.to_pointcloud().select(outer.vertices[:, 2] > 0.5)
     part = mesh_deviation(inner, cap)
-    assert part.rms == pytest.approx(0.1, abs=2e-3)  # cap points -> inner sphere
-    assert part.forward["max"] > 1.0  # the far side of the inner sphere is far from the cap
+    assert part.from_reference.rms == pytest.approx(0.1, abs=2e-3)  # cap points -> inner sphere
+    assert part.to_reference.max > 1.0  # the far side of the inner sphere is far from the cap
 
 
 def test_surface_samples_catch_what_vertices_miss() -> None:
@@ -83,9 +117,11 @@ def test_surface_samples_catch_what_vertices_miss() -> None:
     bumpy = bump.replace(vertices=v, unit=None)
     vertices_only = mesh_deviation(square, bumpy)
     sampled = mesh_deviation(square, bumpy, surface_samples=2_000, seed=1)
-    assert vertices_only.forward["max"] < 1e-3  # corners sit on the flat part
-    assert sampled.forward["max"] > 0.1  # samples near the centre see the bump
-    assert sampled.forward["count"] == 4 + 2_000
+    assert vertices_only.to_reference.max < 1e-3  # corners sit on the flat part
+    assert sampled.to_reference.max > 0.1  # samples near the centre see the bump
+    assert sampled.to_reference.count == 4 + 2_000
+    assert sampled.from_reference.count == bump.n_vertices + 2_000
+    assert "2,000 surface samples" in sampled.to_reference.measured
 
 
 def test_sample_surface_points_lie_on_the_triangles() -> None:
@@ -102,11 +138,19 @@ def test_sample_surface_points_lie_on_the_triangles() -> None:
 def test_deviation_metrics_are_plain_numbers_with_unit() -> None:
     plane = _plane()
     dev = mesh_deviation(plane, plane.replace(vertices=plane.vertices + np.array([0, 0, 0.05])))
-    metrics = dev.to_metrics()
-    assert metrics["unit"] == "m" and metrics["rms"] == pytest.approx(0.05, rel=1e-5)
-    assert metrics["max"] == metrics["hausdorff"]
-    assert sum(metrics["histogram"]["counts"]) == plane.n_vertices
-    assert math.isfinite(metrics["forward"]["p95"])
+    metrics = json.loads(json.dumps(dev.to_metrics()))
+    assert metrics["unit"] == "m" and set(metrics) == {
+        "reference_kind",
+        "unit",
+        "to_reference",
+        "from_reference",
+        "hausdorff",
+    }
+    for name in ("to_reference", "from_reference"):
+        assert metrics[name]["rms"] == pytest.approx(0.05, rel=1e-5)
+        assert sum(metrics[name]["histogram"]["counts"]) == plane.n_vertices
+        assert math.isfinite(metrics[name]["p95"]) and metrics[name]["measured"]
+    assert metrics["hausdorff"] == pytest.approx(0.05, rel=1e-5)
 
 
 def test_bad_input() -> None:
@@ -132,13 +176,13 @@ def test_real_scan_and_lower_resolution_against_bun_zipper(data_dir: Path) -> No
     zipper = load(folder / "reconstruction/bun_zipper.ply")
     scan = load(folder / "bun000.ply")
     dev = mesh_deviation(zipper, scan)
-    assert dev.primary == "backward" and dev.backward["count"] == len(scan)
+    assert dev.from_reference.count == len(scan)
     # scan points -> reconstruction surface: measured 0.13 mm RMS, 0.065 mm median
-    assert dev.rms < 2e-4 and dev.backward["median"] < 1e-4
+    assert dev.from_reference.rms < 2e-4 and dev.from_reference.median < 1e-4
     # one view sees one side: the far side of the reconstruction is centimetres from the scan
-    assert dev.forward["max"] > 0.03 and dev.hausdorff == dev.forward["max"]
+    assert dev.to_reference.max > 0.03 and dev.hausdorff == dev.to_reference.max
     res2 = load(folder / "reconstruction/bun_zipper_res2.ply")
     coarse = mesh_deviation(res2, zipper)
-    # measured: forward RMS 0.041 mm, backward RMS 0.15 mm, Hausdorff 1.3 mm
-    assert coarse.rms < 1e-4 and coarse.backward["rms"] < 2.5e-4
+    # measured: to_reference RMS 0.041 mm, from_reference RMS 0.15 mm, Hausdorff 1.3 mm
+    assert coarse.to_reference.rms < 1e-4 and coarse.from_reference.rms < 2.5e-4
     assert coarse.hausdorff < 2e-3

@@ -229,8 +229,13 @@ def test_to_metrics_is_json_ready_with_cli_keys() -> None:
     assert metrics["n_boundary_loops"] == 0 and metrics["is_manifold"] is True
     assert set(metrics["min_angle_deg"]) == {"p0", "p1", "p5", "p25", "p50", "mean"}
     assert metrics["unit"] == "m"
-    assert metrics["deviation_max"] == pytest.approx(0.25, rel=1e-6)
-    assert 0 < metrics["deviation_rms"] <= 0.25 + 1e-6
+    # a shifted copy: 0.25 both ways; no key mixes the two directions
+    for name in ("to_reference", "from_reference"):
+        assert metrics[f"deviation_{name}_max"] == pytest.approx(0.25, rel=1e-6)
+        assert 0 < metrics[f"deviation_{name}_rms"] <= 0.25 + 1e-6
+        assert metrics["deviation"][name]["max"] == metrics[f"deviation_{name}_max"]
+    assert metrics["deviation_hausdorff"] == pytest.approx(0.25, rel=1e-6)
+    assert "deviation_rms" not in metrics and "deviation_max" not in metrics
 
 
 def test_bad_input_is_refused_with_clear_messages() -> None:

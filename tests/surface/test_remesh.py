@@ -9,11 +9,17 @@ import pytest
 import trimesh
 from scipy.spatial import Delaunay, cKDTree
 
-from meshwright.core.errors import DegenerateGeometryError, ValidationError
+from meshwright.core.errors import DegenerateGeometryError, ResourceError, ValidationError
 from meshwright.core.mesh import Mesh
+from meshwright.core.resources import set_memory_budget
 from meshwright.io import load
 from meshwright.surface.quality import mesh_quality
-from meshwright.surface.remesh import isotropic_remesh, mean_edge_length
+from meshwright.surface.remesh import (
+    check_remesh_size,
+    estimate_face_count,
+    isotropic_remesh,
+    mean_edge_length,
+)
 
 
 def _random_patch(seed: int = 0, n: int = 400) -> Mesh:
@@ -50,8 +56,8 @@ def test_remeshing_raises_reliability_and_keeps_the_surface() -> None:
     assert result.min_angle_deg_after > result.min_angle_deg_before
     assert q_after.is_manifold and q_after.n_boundary_loops == 1 and q_after.n_holes == 0
     # new vertices lie on the input surface; the input stays almost covered
-    assert result.deviation.rms < 1e-4
-    assert result.deviation.backward["p95"] < 2e-3
+    assert result.deviation.to_reference.rms < 1e-4
+    assert result.deviation.from_reference.p95 < 2e-3
     assert result.target_edge == pytest.approx(mean_edge_length(patch))
     assert result.n_faces_before == patch.n_faces and result.n_faces_after == q_after.n_faces
     assert np.array_equal(patch.vertices, before)  # input untouched
@@ -81,7 +87,11 @@ def test_sphere_hits_the_target_edge_and_normals_are_recomputed() -> None:
     assert new.vertex_normals is not None
     cos = np.einsum("ij,ij->i", new.vertex_normals, new.vertices / radius[:, None])
     assert cos.min() > 0.98  # recomputed from the new faces, still outward
-    assert result.to_metrics()["deviation_rms"] == pytest.approx(result.deviation.rms)
+    metrics = result.to_metrics()
+    assert metrics["deviation_to_reference_rms"] == result.deviation.to_reference.rms
+    assert metrics["deviation_from_reference_max"] == result.deviation.from_reference.max
+    assert metrics["deviation_hausdorff"] == result.deviation.hausdorff
+    assert "deviation_rms" not in metrics and "deviation_max" not in metrics
 
 
 def test_feature_edges_of_a_cube_stay_sharp() -> None:
@@ -122,6 +132,29 @@ def test_bad_input_is_refused() -> None:
         isotropic_remesh(v)  # type: ignore[arg-type]
 
 
+def test_a_tiny_target_edge_is_refused_before_any_work() -> None:
+    sphere = _sphere()  # unit sphere, area ~4 pi
+    area = float(sphere.face_areas().sum())
+    faces = estimate_face_count(sphere, 0.01)
+    assert faces == np.ceil(1.2 * area / (np.sqrt(3) / 4 * 1e-4))
+    with pytest.raises(ResourceError) as err:
+        isotropic_remesh(sphere, target_edge=1e-4)
+    text = str(err.value)
+    # 1.2 * 12.5 / (0.433 * 1e-8) = 3.5e9 faces: over the memory budget or the face limit
+    assert "`target_edge` 0.0001 m" in text and "use `target_edge` of at least" in text
+    smallest = float(text.split("of at least ")[1].split(" m")[0])
+    assert estimate_face_count(sphere, smallest * 1.001) <= 5_000_000
+    with pytest.raises(ResourceError, match="more than the limit of 1,000"):
+        isotropic_remesh(sphere, target_edge=0.05, max_faces=1000)
+    with pytest.raises(ResourceError, match="would need about"):
+        set_memory_budget("1M")
+        try:
+            check_remesh_size(sphere, 0.05, max_faces=None)
+        finally:
+            set_memory_budget(None)
+    assert check_remesh_size(sphere, 0.2) == estimate_face_count(sphere, 0.2)
+
+
 @pytest.mark.slow
 def test_bun_zipper_reaches_reliability_095(data_dir: Path) -> None:
     """Seed 003 reached 0.538; after isotropic remeshing the bunny passes 0.95."""
@@ -131,8 +164,8 @@ def test_bun_zipper_reaches_reliability_095(data_dir: Path) -> None:
     assert result.reliability_after >= 0.95
     q = mesh_quality(result.mesh)
     assert q.is_manifold and q.n_holes == 5  # the base holes are not closed by remeshing
-    # metres: new vertices are reprojected onto the original (forward RMS ~3.5e-9 m); the
-    # original's vertices stay within ~23 micrometres RMS of the new surface (backward)
-    assert result.deviation.rms < 1e-6
-    assert result.deviation.backward["rms"] < 5e-5
+    # metres: new vertices are reprojected onto the original (to_reference RMS ~3.5e-9 m);
+    # the original's vertices stay within ~23 micrometres RMS of the new surface
+    assert result.deviation.to_reference.rms < 1e-6
+    assert result.deviation.from_reference.rms < 5e-5
     assert result.deviation.hausdorff < 1e-3

@@ -7,12 +7,14 @@ beside OUT.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from meshwright.cli import common
+from meshwright.core.errors import ValidationError
 
 
 def remesh_command(
@@ -49,29 +51,48 @@ def remesh_command(
             "(default 1 % of the bounding-box diagonal).",
         ),
     ] = None,
+    max_faces: Annotated[
+        int,
+        typer.Option(
+            "--max-faces",
+            min=1,
+            help="Refuse, before any work, a target edge whose output would have more faces "
+            "than this (estimated as surface area / (sqrt(3)/4 edge²); ~45 us and ~700 B per "
+            "face); the memory budget (--memory) limits too.",
+        ),
+    ] = 5_000_000,
 ) -> None:
     """Isotropic remeshing (pymeshlab): near-equilateral triangles, before/after reliability."""
-    from meshwright.surface.remesh import isotropic_remesh
+    from meshwright.surface.remesh import check_remesh_size, isotropic_remesh, mean_edge_length
 
     mesh = common.load_mesh(src)
+    unit = common.unit_of(mesh)
+    if target_edge is not None and not (target_edge > 0 and math.isfinite(target_edge)):
+        raise ValidationError(f"`--target-edge` must be a finite length > 0, got {target_edge!r}")
+    check_remesh_size(
+        mesh,
+        mean_edge_length(mesh) if target_edge is None else target_edge,
+        max_faces=max_faces,
+        option="--target-edge",
+        limit_option="--max-faces",
+    )
     result = isotropic_remesh(
         mesh,
         target_edge=target_edge,
         iterations=iterations,
         feature_angle_deg=feature_angle,
         max_surface_distance=max_surface_distance,
+        max_faces=max_faces,
     )
     common.save_output(result.mesh, out, what="remeshed mesh")
     path = common.write_output_metrics(
         out, "remesh", result.to_metrics(), command_name="mesh remesh"
     )
-    unit = common.unit_of(mesh)
     typer.echo(
         f"remesh: {result.n_faces_before} -> {result.n_faces_after} faces, reliability "
-        f"{result.reliability_before:.4f} -> {result.reliability_after:.4f}, deviation RMS "
-        f"{common.length_text(result.deviation.rms, unit)}, max "
-        f"{common.length_text(result.deviation.hausdorff, unit)}"
+        f"{result.reliability_before:.4f} -> {result.reliability_after:.4f}"
     )
+    typer.echo("  deviation " + result.deviation.summary(unit, mesh="new mesh", reference="input"))
     typer.echo(f"wrote {out} and {path}")
 
 

@@ -35,6 +35,10 @@ def _number(value: float, digits: int = 4) -> str:
     return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}g}"
 
 
+def _length(value: float, unit: str) -> str:
+    return f"{_number(value)} {unit}" if unit else _number(value)
+
+
 def format_quality(metrics: dict[str, Any]) -> str:
     """A few readable lines from ``QualityReport.to_metrics()`` output."""
     unit = metrics.get("unit") or ""
@@ -56,11 +60,18 @@ def format_quality(metrics: dict[str, Any]) -> str:
         f"{metrics['n_degenerate_faces']}, unreferenced vertices "
         f"{metrics['n_unreferenced_vertices']}",
     ]
-    if "deviation_rms" in metrics:
+    if "deviation_hausdorff" in metrics:
+        for name, label in (
+            ("to_reference", "deviation mesh -> reference"),
+            ("from_reference", "deviation reference -> mesh"),
+        ):
+            lines.append(
+                f"{label}: RMS {_length(metrics[f'deviation_{name}_rms'], unit)}, mean "
+                f"{_length(metrics[f'deviation_{name}_mean'], unit)}, max "
+                f"{_length(metrics[f'deviation_{name}_max'], unit)}"
+            )
         lines.append(
-            f"deviation from reference: RMS {_number(metrics['deviation_rms'])} {unit}, mean "
-            f"{_number(metrics['deviation_mean'])} {unit}, max (Hausdorff) "
-            f"{_number(metrics['deviation_max'])} {unit}"
+            f"symmetric Hausdorff distance: {_length(metrics['deviation_hausdorff'], unit)}"
         )
     return "\n".join(lines)
 
@@ -74,8 +85,10 @@ def quality_command(
         Path | None,
         typer.Option(
             "--reference",
-            help="Ground-truth point cloud or mesh in the mesh's unit: adds deviation_rms, "
-            "deviation_mean, deviation_max (Hausdorff) in that unit.",
+            help="Ground-truth point cloud or mesh in the mesh's unit: adds the deviation "
+            "both ways, in that unit: deviation_to_reference_rms/_mean/_max (mesh vertices -> "
+            "reference), deviation_from_reference_rms/_mean/_max (reference -> mesh surface) "
+            "and deviation_hausdorff (the larger maximum).",
         ),
     ] = None,
     angle_threshold: Annotated[

@@ -18,8 +18,16 @@ disparities with NaN where invalid, in pixels: left ``d = u_left - u_right``, ri
 ``d_R = u_left - u_right`` at the right pixel (both positive). The images are padded so that
 the left border band, which OpenCV leaves empty, is matched as far as the disparities allow.
 
-Hand-written: only the parameter rules and the row-constrained range estimate; the matching is
-OpenCV's.
+Resource guard: :func:`sgbm_memory` estimates the matcher's peak memory from the image size,
+the disparity range, the mode and the border padding, and :func:`check_sgbm_resources` refuses
+(:func:`meshwright.core.resources.check_memory`) a setting beyond the memory budget before
+OpenCV allocates anything; a maximum disparity of the image width or more is refused as
+meaningless. Measured on tsukuba (384 x 288, padded, 2 threads): 3way and sgbm ~23 B per padded
+column and disparity (a few rows of costs per thread), hh and hh4 ~2.4 B per pixel, padded
+column and disparity (the whole cost volume: ``H * W * D`` 16-bit costs and sums).
+
+Hand-written: only the parameter rules, the row-constrained range estimate and the memory
+estimate; the matching is OpenCV's.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ import numpy as np
 
 from meshwright.core.checks import frozen
 from meshwright.core.errors import DegenerateGeometryError, ValidationError
+from meshwright.core.resources import check_memory, memory_budget
 
 SgmMode = Literal["3way", "hh", "sgbm", "hh4"]
 
@@ -125,6 +134,126 @@ class SgmResult:
         object.__setattr__(self, "left", frozen(np.asarray(self.left)))
         if self.right is not None:
             object.__setattr__(self, "right", frozen(np.asarray(self.right)))
+
+
+#: Bytes per padded column and disparity of the row-wise modes (3way: per thread), and per
+#: pixel, padded column and disparity of the full-volume modes (hh, hh4); measured values
+#: (module docstring) rounded up.
+_ROW_BYTES = {"3way": 16.0, "sgbm": 32.0}
+_VOLUME_BYTES = {"hh": 3.0, "hh4": 3.0}
+#: Bytes per pixel of the float maps, masks and refinement around the matcher.
+_PIXEL_BYTES = 96.0
+
+
+def sgbm_memory(
+    shape: tuple[int, ...],
+    num_disparities: int,
+    *,
+    min_disparity: int = 0,
+    mode: str = "3way",
+    pad_borders: bool = True,
+    threads: int | None = None,
+) -> int:
+    """Estimated peak memory of one SGBM run (left or right matcher) plus the maps around it.
+
+    Args:
+        shape: the image shape (h, w[, c]).
+        num_disparities: disparities searched (count).
+        min_disparity: smallest disparity, px.
+        mode: SGBM mode ("3way", "sgbm", "hh", "hh4").
+        pad_borders: the images are padded by the largest |disparity| on both sides
+            (:func:`compute_disparity`).
+        threads: OpenCV's threads (3way keeps buffers per thread); default
+            ``cv2.getNumThreads()``.
+
+    Returns:
+        bytes: ``W' D b_row`` (3way: times the threads) or ``H W' D b_volume`` (hh, hh4) plus
+        ``H W b_pixel``, with ``W'`` the padded width and ``D`` the number of disparities.
+    """
+    h, w = int(shape[0]), int(shape[1])
+    d = int(num_disparities)
+    pad = max(abs(min_disparity), abs(min_disparity + d - 1)) if pad_borders else 0
+    width = w + 2 * pad
+    extra = _PIXEL_BYTES * h * w
+    if mode in _VOLUME_BYTES:
+        return int(_VOLUME_BYTES[mode] * h * width * d + extra)
+    n_threads = max(1, cv2.getNumThreads() if threads is None else int(threads))
+    per_row = _ROW_BYTES.get(mode, 32.0) * (n_threads if mode == "3way" else 1)
+    return int(per_row * width * d + extra)
+
+
+def check_disparity_limit(width: int, max_disparity: int, *, option: str = "max_disparity") -> None:
+    """Refuse a maximum disparity of the image width or more (it matches nothing).
+
+    Raises:
+        ValidationError: naming ``option``, the width and a sane range.
+    """
+    if int(max_disparity) >= int(width):
+        raise ValidationError(
+            f"{option} {int(max_disparity)} px is not below the image width {int(width)} px: "
+            f"no pixel can be matched that far; use at most {int(width) - 1} px (scenes "
+            f"rarely exceed a third of the width, about {max(1, int(width) // 3)} px), or leave "
+            "it out to estimate the range from the images"
+        )
+
+
+def check_sgbm_resources(
+    shape: tuple[int, ...],
+    params: SgmParams,
+    *,
+    pad_borders: bool = True,
+    option: str | None = None,
+) -> int:
+    """Refuse SGBM settings whose estimated memory (:func:`sgbm_memory`) exceeds the budget.
+
+    Args:
+        shape: the image shape (h, w[, c]).
+        params: the settings to run.
+        pad_borders: as in :func:`compute_disparity`.
+        option: the option named in the message (default: the disparity range).
+
+    Returns:
+        the estimate in bytes.
+
+    Raises:
+        ValidationError: the largest disparity searched is not below the image width.
+        ResourceError: the estimate exceeds the memory budget; the message names the largest
+            maximum disparity that fits (and the row-wise mode for hh / hh4).
+    """
+    h, w = int(shape[0]), int(shape[1])
+    top = params.min_disparity + params.num_disparities - 1
+    shown = option or (
+        f"disparities {params.min_disparity}..{top} px ({params.num_disparities} searched)"
+    )
+    check_disparity_limit(w, params.min_disparity + params.num_disparities - 16, option=shown)
+
+    def need(num: int) -> int:
+        return sgbm_memory(
+            shape,
+            num,
+            min_disparity=params.min_disparity,
+            mode=params.mode,
+            pad_borders=pad_borders,
+        )
+
+    estimate = need(params.num_disparities)
+    if estimate > memory_budget():
+        fits = 0
+        while fits + 16 < w and need(fits + 16) <= memory_budget():
+            fits += 16
+        if fits:
+            advice = f"search at most about {fits - 1} px (--max-disparity)"
+            if params.mode in _VOLUME_BYTES:
+                advice += " or use --mode 3way (row by row, no full cost volume)"
+        else:
+            advice = "even 16 disparities do not fit: give more --memory or use smaller images"
+        check_memory(
+            estimate,
+            option=shown,
+            what=f"SGBM ({params.mode}) on {w}x{h} px images",
+            advice=advice,
+        )
+    return estimate
 
 
 def check_pair(left: object, right: object) -> tuple[np.ndarray, np.ndarray]:
@@ -335,7 +464,7 @@ def derive_sgm_params(
         SgmParams with ``p1 = 8 c b^2``, ``p2 = 32 c b^2``.
 
     Raises:
-        ValidationError: a bad pair or a non-positive ``max_disparity``.
+        ValidationError: a bad pair, or a ``max_disparity`` below 1 or not below the width.
         DegenerateGeometryError: the range cannot be estimated.
     """
     left, right = check_pair(left, right)
@@ -343,6 +472,7 @@ def derive_sgm_params(
         if max_disparity is not None:
             if int(max_disparity) < 1:
                 raise ValidationError(f"`max_disparity` must be >= 1 px, got {max_disparity}")
+            check_disparity_limit(left.shape[1], int(max_disparity), option="`max_disparity`")
             disparity_range = DisparityRange(0, round_up_16(int(max_disparity) + 1))
         else:
             disparity_range = estimate_disparity_range(left, right)
@@ -426,7 +556,8 @@ def compute_disparity(
         SgmResult: float32 disparities in px, NaN where invalid.
 
     Raises:
-        ValidationError: a bad pair.
+        ValidationError: a bad pair, or a disparity range reaching the image width.
+        ResourceError: the estimated memory (:func:`sgbm_memory`) exceeds the budget.
         DegenerateGeometryError: no disparity found: the left image has no texture (under
             1 % of it, see :func:`textured_fraction`), the range cannot be estimated
             (``params`` None), or the matcher rejects every pixel.
@@ -435,6 +566,7 @@ def compute_disparity(
     _require_texture(left)
     if params is None:
         params = derive_sgm_params(left, right)
+    check_sgbm_resources(left.shape, params, pad_borders=pad_borders)
     matcher = create_matcher(params)
     lcv, rcv = to_opencv(left), to_opencv(right)
     w = lcv.shape[1]

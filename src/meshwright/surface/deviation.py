@@ -1,20 +1,27 @@
-"""Deviation of a mesh from a reference cloud or mesh: RMS, mean, max / Hausdorff, histogram.
+"""Deviation of a mesh from a reference cloud or mesh, in both directions, each named.
 
-Both directions are measured, because each one misses a different failure:
+Two directions, because each one misses a different failure, and they are reported side by
+side, never mixed under one label:
 
-- **forward**, mesh -> reference: how far the mesh strays from the truth (bubbles, background
-  sheets, over-smoothing show up here).
-- **backward**, reference -> mesh: how much of the truth the mesh misses (holes, trimmed parts).
+- **to_reference**: from the mesh (its vertices, plus optional samples on its triangles) to the
+  reference: how far the mesh strays from the truth (bubbles, background sheets, over-smoothing
+  show up here).
+- **from_reference**: from the reference (its points, or its vertices plus optional samples on
+  its triangles) to the mesh surface: how much of the truth the mesh misses (holes, trimmed
+  parts).
+
+Each direction has its count, mean, RMS, median, 95th percentile, max and a histogram; the
+symmetric Hausdorff distance is the larger of the two maxima.
 
 Point-to-surface distances come from :func:`meshwright.evaluate.distances.point_to_mesh_distances`
 (Open3D's ``RaycastingScene``, exact closest points on the triangles); distances to a *cloud*
-reference are nearest-neighbour distances from scipy's ``cKDTree``. Only the bookkeeping
-(directions, Hausdorff, histogram) is written here.
+reference are nearest-neighbour distances from scipy's ``cKDTree`` (point to point: they are
+at least the cloud's sampling gap, an upper bound of the distance to the sampled surface).
+Only the bookkeeping (directions, Hausdorff, histograms) is written here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,58 +33,134 @@ from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.evaluate.distances import distance_statistics, point_to_mesh_distances
 
+DIRECTIONS = ("to_reference", "from_reference")
+
+
+@dataclass(frozen=True)
+class DirectionStats:
+    """Distances measured in one direction, in the report's unit.
+
+    Attributes:
+        measured: what was measured, in words (from which points to what).
+        count: number of distances.
+        mean, rms, median, p95, max: statistics of the absolute distances.
+        histogram_edges: (bins + 1,) bin edges, from 0 to ``max``.
+        histogram_counts: (bins,) number of distances in each bin.
+    """
+
+    measured: str
+    count: int
+    mean: float
+    rms: float
+    median: float
+    p95: float
+    max: float
+    histogram_edges: tuple[float, ...]
+    histogram_counts: tuple[int, ...]
+
+    @classmethod
+    def of(cls, distances: np.ndarray, measured: str, bins: int) -> DirectionStats:
+        """Statistics and histogram of ``distances`` (n,) float64."""
+        stats = distance_statistics(distances)
+        top = stats["max"]
+        counts, edges = np.histogram(
+            np.abs(distances), bins=int(bins), range=(0.0, top if top > 0 else 1.0)
+        )
+        return cls(
+            measured=measured,
+            count=int(stats["count"]),
+            mean=stats["mean"],
+            rms=stats["rms"],
+            median=stats["median"],
+            p95=stats["p95"],
+            max=stats["max"],
+            histogram_edges=tuple(float(e) for e in edges),
+            histogram_counts=tuple(int(c) for c in counts),
+        )
+
+    def to_metrics(self) -> dict[str, Any]:
+        """JSON-ready dict (plain numbers in the report's unit)."""
+        return {
+            "measured": self.measured,
+            "count": self.count,
+            "mean": self.mean,
+            "rms": self.rms,
+            "median": self.median,
+            "p95": self.p95,
+            "max": self.max,
+            "histogram": {
+                "edges": list(self.histogram_edges),
+                "counts": list(self.histogram_counts),
+            },
+        }
+
 
 @dataclass(frozen=True)
 class DeviationReport:
-    """Distances between a mesh and a reference, in the mesh's unit.
+    """Distances between a mesh and a reference, in the mesh's unit, both directions.
 
     Attributes:
         reference_kind: ``"mesh"`` or ``"cloud"``.
         unit: length unit of every distance (None if unknown).
-        forward: statistics of mesh -> reference distances (``count``, ``mean``, ``rms``,
-            ``median``, ``p95``, ``max``), from the mesh vertices (plus surface samples).
-        backward: the same for reference -> mesh distances (reference vertices or points).
-        primary: ``"forward"`` for a mesh reference, ``"backward"`` for a cloud reference: the
-            direction measured exactly point-to-surface, which ``rms`` and ``mean`` report.
-        rms, mean: of the primary direction.
-        hausdorff: symmetric Hausdorff distance, max of both directions' maxima.
-        histogram_edges: (bins + 1,) bin edges of the primary distances, from 0 to their max.
-        histogram_counts: (bins,) number of primary distances in each bin.
+        to_reference: distances from the mesh (vertices, plus surface samples if asked) to
+            the reference (its surface, or its nearest point for a cloud).
+        from_reference: distances from the reference (points, or vertices plus surface
+            samples if asked) to the mesh surface.
+        hausdorff: symmetric Hausdorff distance, the larger of the two maxima.
     """
 
     reference_kind: str
     unit: str | None
-    forward: Mapping[str, float]
-    backward: Mapping[str, float]
-    primary: str
-    rms: float
-    mean: float
+    to_reference: DirectionStats
+    from_reference: DirectionStats
     hausdorff: float
-    histogram_edges: tuple[float, ...]
-    histogram_counts: tuple[int, ...]
 
-    @property
-    def max(self) -> float:
-        """The symmetric Hausdorff distance (same as ``hausdorff``)."""
-        return self.hausdorff
+    def direction(self, name: str) -> DirectionStats:
+        """``"to_reference"`` or ``"from_reference"``."""
+        if name not in DIRECTIONS:
+            raise ValidationError(f"direction must be one of {DIRECTIONS}, got {name!r}")
+        stats: DirectionStats = getattr(self, name)
+        return stats
 
     def to_metrics(self) -> dict[str, Any]:
         """JSON-ready dict (plain numbers in ``unit``, which is given as its own key)."""
         return {
             "reference_kind": self.reference_kind,
             "unit": self.unit,
-            "primary": self.primary,
-            "rms": self.rms,
-            "mean": self.mean,
-            "max": self.hausdorff,
+            "to_reference": self.to_reference.to_metrics(),
+            "from_reference": self.from_reference.to_metrics(),
             "hausdorff": self.hausdorff,
-            "forward": dict(self.forward),
-            "backward": dict(self.backward),
-            "histogram": {
-                "edges": list(self.histogram_edges),
-                "counts": list(self.histogram_counts),
-            },
         }
+
+    def flat_metrics(self, prefix: str = "deviation") -> dict[str, float]:
+        """``{prefix}_to_reference_rms``, ``..._mean``, ``..._max``, the same for
+        ``from_reference``, and ``{prefix}_hausdorff``: plain numbers in ``unit``."""
+        out: dict[str, float] = {}
+        for name in DIRECTIONS:
+            stats = self.direction(name)
+            for key in ("rms", "mean", "max"):
+                out[f"{prefix}_{name}_{key}"] = float(getattr(stats, key))
+        out[f"{prefix}_hausdorff"] = self.hausdorff
+        return out
+
+    def summary(
+        self, unit: str | None = None, *, mesh: str = "mesh", reference: str = "reference"
+    ) -> str:
+        """One line naming both directions, e.g. ``mesh -> reference: RMS 0.1 m, mean 0.1 m,
+        max 0.2 m; reference -> mesh: ...; Hausdorff 0.2 m``."""
+        u = self.unit if unit is None else unit
+
+        def text(v: float) -> str:
+            return f"{v:.4g} {u}" if u else f"{v:.4g}"
+
+        parts = []
+        for name, label in (
+            ("to_reference", f"{mesh} -> {reference}"),
+            ("from_reference", f"{reference} -> {mesh}"),
+        ):
+            s = self.direction(name)
+            parts.append(f"{label}: RMS {text(s.rms)}, mean {text(s.mean)}, max {text(s.max)}")
+        return "; ".join(parts) + f"; Hausdorff {text(self.hausdorff)}"
 
 
 def sample_surface_points(mesh: Mesh, count: int, *, seed: int = 0) -> np.ndarray:
@@ -119,6 +202,16 @@ def _referenced(mesh: Mesh) -> np.ndarray:
     return np.asarray(mesh.vertices[used])
 
 
+def _mesh_points(mesh: Mesh, samples: int, seed: int) -> tuple[np.ndarray, str]:
+    points = _referenced(mesh)
+    if not samples:
+        return points, f"{len(points):,} vertices"
+    extra = sample_surface_points(mesh, samples, seed=seed)
+    return np.concatenate(
+        [points, extra]
+    ), f"{len(points):,} vertices and {samples:,} surface samples"
+
+
 def mesh_deviation(
     mesh: Mesh,
     reference: Mesh | PointCloud,
@@ -127,17 +220,17 @@ def mesh_deviation(
     surface_samples: int = 0,
     seed: int = 0,
 ) -> DeviationReport:
-    """Distances between ``mesh`` and a reference cloud or mesh, both directions.
+    """Distances between ``mesh`` and a reference cloud or mesh, both directions, named.
 
     Args:
         mesh: the mesh to assess, at least one face; vertices (n, 3) float64 in its unit.
         reference: ground truth in the same unit: a ``Mesh`` (point-to-surface distances both
             ways) or a ``PointCloud`` (reference points -> mesh surface, and mesh vertices ->
             nearest reference point).
-        bins: number of histogram bins (>= 1) of the primary distances.
-        surface_samples: extra points drawn uniformly on the mesh's triangles and added to its
-            vertices for the forward direction (0: vertices only). Needed for meshes with large
-            triangles, whose vertices alone under-estimate the Hausdorff distance.
+        bins: number of histogram bins (>= 1) of each direction.
+        surface_samples: extra points drawn uniformly on the triangles of the mesh (and of a
+            reference mesh) and added to its vertices (0: vertices only). Needed for meshes
+            with large triangles, whose vertices alone under-estimate the maxima.
         seed: random seed of the surface samples.
 
     Returns:
@@ -150,8 +243,9 @@ def mesh_deviation(
         >>> from meshwright.core.mesh import Mesh
         >>> tri = Mesh(np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]]))
         >>> shifted = tri.replace(vertices=tri.vertices + [0, 0, 0.5])
-        >>> round(mesh_deviation(tri, shifted).rms, 6)
-        0.5
+        >>> dev = mesh_deviation(tri, shifted)
+        >>> round(dev.to_reference.rms, 6), round(dev.from_reference.max, 6)
+        (0.5, 0.5)
     """
     if not isinstance(mesh, Mesh):
         raise ValidationError(f"`mesh` must be a Mesh, got {type(mesh).__name__}")
@@ -170,38 +264,31 @@ def mesh_deviation(
             f"`mesh` is in unit {mesh.unit!r} but `reference` in {reference.unit!r}: "
             "convert one of them first"
         )
-    forward_points = _referenced(mesh)
-    if surface_samples:
-        extra = sample_surface_points(mesh, surface_samples, seed=seed)
-        forward_points = np.concatenate([forward_points, extra])
+    mesh_points, mesh_what = _mesh_points(mesh, surface_samples, seed)
     if isinstance(reference, Mesh):
         if reference.n_faces == 0:
             raise ValidationError("the reference mesh has no faces")
         kind = "mesh"
-        forward = point_to_mesh_distances(forward_points, reference)
-        backward = point_to_mesh_distances(_referenced(reference), mesh)
-        primary_name, primary = "forward", forward
+        ref_points, ref_what = _mesh_points(reference, surface_samples, seed + 1)
+        to_ref = point_to_mesh_distances(mesh_points, reference)
+        to_what = f"{mesh_what} of the mesh -> the reference surface"
     else:
         if len(reference) == 0:
             raise TooFewPointsError("the reference cloud is empty")
         kind = "cloud"
-        forward = _to_cloud_distances(forward_points, np.asarray(reference.points))
-        backward = point_to_mesh_distances(reference.points, mesh)
-        primary_name, primary = "backward", backward
-    fstats = distance_statistics(forward)
-    bstats = distance_statistics(backward)
-    top = float(primary.max())
-    counts, edges = np.histogram(primary, bins=int(bins), range=(0.0, top if top > 0 else 1.0))
-    pstats = fstats if primary_name == "forward" else bstats
+        ref_points = np.asarray(reference.points)
+        ref_what = f"{len(ref_points):,} points"
+        to_ref = _to_cloud_distances(mesh_points, ref_points)
+        to_what = f"{mesh_what} of the mesh -> the nearest reference point"
+    from_ref = point_to_mesh_distances(ref_points, mesh)
+    to_stats = DirectionStats.of(to_ref, to_what, bins)
+    from_stats = DirectionStats.of(
+        from_ref, f"{ref_what} of the reference -> the mesh surface", bins
+    )
     return DeviationReport(
         reference_kind=kind,
         unit=mesh.unit or reference.unit,
-        forward=fstats,
-        backward=bstats,
-        primary=primary_name,
-        rms=pstats["rms"],
-        mean=pstats["mean"],
-        hausdorff=max(fstats["max"], bstats["max"]),
-        histogram_edges=tuple(float(e) for e in edges),
-        histogram_counts=tuple(int(c) for c in counts),
+        to_reference=to_stats,
+        from_reference=from_stats,
+        hausdorff=max(to_stats.max, from_stats.max),
     )

@@ -97,7 +97,8 @@ class QualityReport:
         n_unreferenced_vertices: vertices used by no face.
         n_components: connected components of the faces.
         euler_characteristic: V - E + F over the referenced vertices.
-        deviation: distances to the reference, or None without one.
+        deviation: distances to the reference in both directions (``to_reference``: mesh ->
+            reference, ``from_reference``: reference -> mesh), or None without one.
     """
 
     n_vertices: int
@@ -132,8 +133,10 @@ class QualityReport:
     deviation: DeviationReport | None = field(default=None)
 
     def to_metrics(self) -> dict[str, Any]:
-        """JSON-ready dict: every field, plus ``deviation_rms`` / ``deviation_max`` /
-        ``deviation_mean`` as plain numbers in ``unit`` when a reference was given."""
+        """JSON-ready dict: every field, plus, when a reference was given, the deviation in
+        both named directions as plain numbers in ``unit``: ``deviation_to_reference_rms`` /
+        ``_mean`` / ``_max`` (mesh -> reference), ``deviation_from_reference_rms`` / ``_mean`` /
+        ``_max`` (reference -> mesh) and ``deviation_hausdorff`` (the larger maximum)."""
         out: dict[str, Any] = {}
         for name in self.__dataclass_fields__:
             value = getattr(self, name)
@@ -146,9 +149,7 @@ class QualityReport:
             out[name] = value
         if self.deviation is not None:
             out["deviation"] = self.deviation.to_metrics()
-            out["deviation_rms"] = self.deviation.rms
-            out["deviation_mean"] = self.deviation.mean
-            out["deviation_max"] = self.deviation.hausdorff
+            out.update(self.deviation.flat_metrics("deviation"))
         return out
 
 

@@ -38,7 +38,9 @@ class RemeshResult:
         reliability_before, reliability_after: seed 003 eq. 14 at ``angle_threshold_deg``.
         angle_threshold_deg: the eq. 14 threshold, degrees.
         min_angle_deg_before, min_angle_deg_after: median per-triangle minimum angle, degrees.
-        deviation: distances of the new mesh from the input (forward: new -> input surface).
+        deviation: distances between the new mesh and the input, both directions:
+            ``to_reference`` (new vertices -> input surface) and ``from_reference`` (input
+            vertices -> new surface), and their Hausdorff distance.
         dropped: fields that could not follow the new vertices (``uvs``, ``texture``).
     """
 
@@ -70,11 +72,85 @@ class RemeshResult:
             "angle_threshold_deg": self.angle_threshold_deg,
             "min_angle_deg_before": self.min_angle_deg_before,
             "min_angle_deg_after": self.min_angle_deg_after,
-            "deviation_rms": self.deviation.rms,
-            "deviation_max": self.deviation.hausdorff,
+            **self.deviation.flat_metrics("deviation"),
             "deviation": self.deviation.to_metrics(),
             "dropped": list(self.dropped),
         }
+
+
+#: Default largest number of output faces: about 4 minutes of remeshing (10 iterations) and
+#: 3.5 GB on a 2-core machine (measured ~45 us and ~700 B per output face).
+MAX_FACES = 5_000_000
+#: Peak memory per output face (vcglib's mesh, the numpy copies, the before/after report),
+#: measured 530-740 B on spheres of 0.3-1.3M output faces, with a margin.
+BYTES_PER_FACE = 900
+#: The remesher overshoots the area estimate by ~13 % (measured on spheres).
+_FACE_OVERSHOOT = 1.2
+
+
+def estimate_face_count(mesh: Mesh, target_edge: float) -> int:
+    """Faces an isotropic remesh to ``target_edge`` gives, about: the surface area over the
+    area of an equilateral triangle of that edge, ``A / (sqrt(3) / 4 * edge^2)``, plus the
+    remesher's overshoot (~13 %)."""
+    area = float(mesh.face_areas().sum())
+    tile = math.sqrt(3) / 4 * float(target_edge) ** 2
+    faces = _FACE_OVERSHOOT * area / tile if tile > 0 else math.inf
+    return math.ceil(faces) if faces < 1e18 else 10**18
+
+
+def check_remesh_size(
+    mesh: Mesh,
+    target_edge: float,
+    *,
+    max_faces: int | None = MAX_FACES,
+    option: str = "`target_edge`",
+    limit_option: str = "`max_faces`",
+) -> int:
+    """Refuse a target edge whose output would exceed ``max_faces`` or the memory budget.
+
+    Args:
+        mesh: the input mesh.
+        target_edge: wanted edge length, mesh unit.
+        max_faces: largest output face count (None: only the memory budget limits).
+        option, limit_option: the names of the edge and face-limit options in the messages
+            (``"--target-edge"`` and ``"--max-faces"`` in the CLI).
+
+    Returns:
+        the estimated output face count.
+
+    Raises:
+        ResourceError: the estimate exceeds ``max_faces`` or the memory budget
+            (:func:`meshwright.core.resources.check_memory`); the message names the smallest
+            target edge that fits.
+    """
+    from meshwright.core.errors import ResourceError
+    from meshwright.core.resources import check_memory, max_elements
+
+    faces = estimate_face_count(mesh, target_edge)
+    area = float(mesh.face_areas().sum())
+    unit = f" {mesh.unit}" if mesh.unit else ""
+    fits = max_elements(BYTES_PER_FACE)
+    limit = fits if max_faces is None else min(int(max_faces), fits)
+    smallest = math.sqrt(_FACE_OVERSHOOT * area / (math.sqrt(3) / 4 * max(limit, 1)))
+    mean_edge = mean_edge_length(mesh)
+    advice = (
+        f"use {option} of at least {smallest:.4g}{unit} (the input's mean edge is "
+        f"{mean_edge:.4g}{unit}, {mesh.n_faces:,} faces)"
+    )
+    shown = f"{option} {target_edge:.4g}{unit}"
+    check_memory(
+        faces * BYTES_PER_FACE,
+        option=shown,
+        what=f"about {faces:,} remeshed faces",
+        advice=advice,
+    )
+    if max_faces is not None and faces > max_faces:
+        raise ResourceError(
+            f"{shown} would make about {faces:,} faces (surface area {area:.4g}{unit}"
+            f"{'²' if unit else ''}), more than the limit of {int(max_faces):,} (set with "
+            f"{limit_option}); {advice}"
+        )
+    return faces
 
 
 def mean_edge_length(mesh: Mesh) -> float:
@@ -121,6 +197,7 @@ def isotropic_remesh(
     feature_angle_deg: float = 30.0,
     max_surface_distance: float | None = None,
     angle_threshold: float = math.pi / 6,
+    max_faces: int | None = MAX_FACES,
 ) -> RemeshResult:
     """Remesh into near-equilateral triangles of a target edge length (pymeshlab / vcglib).
 
@@ -134,6 +211,9 @@ def isotropic_remesh(
         max_surface_distance: largest allowed distance of a changed region from the input
             surface, mesh unit; default pymeshlab's, 1 % of the bounding-box diagonal.
         angle_threshold: radians, eq. 14 threshold for the before/after reliability.
+        max_faces: refuse (before any work) a target edge whose estimated output
+            (:func:`estimate_face_count`) exceeds this many faces; None: only the memory
+            budget limits.
 
     Returns:
         RemeshResult; its ``mesh`` keeps unit and meta, gets vertex colours / attributes from
@@ -143,6 +223,7 @@ def isotropic_remesh(
     Raises:
         ValidationError: no faces, bad options.
         DegenerateGeometryError: non-manifold edges, or the remesher produced no faces.
+        ResourceError: the output would exceed ``max_faces`` or the memory budget.
     """
     import pymeshlab
 
@@ -163,6 +244,9 @@ def isotropic_remesh(
     )
     if not math.isfinite(length) or length <= 0:
         raise DegenerateGeometryError("the mesh's edges all have zero length: nothing to remesh")
+    if max_faces is not None and (isinstance(max_faces, bool) or int(max_faces) < 1):
+        raise ValidationError(f"`max_faces` must be a positive integer or None, got {max_faces!r}")
+    check_remesh_size(mesh, length, max_faces=max_faces)
     reliability_before = min_angle_reliability(mesh, angle_threshold=angle_threshold)
 
     ms = pymeshlab.MeshSet()
