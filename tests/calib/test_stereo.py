@@ -17,6 +17,7 @@ from meshwright.calib.stereo import (
     calibrate_stereo_detections,
     stereo_jacobian,
 )
+from meshwright.core import progress
 from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
 from meshwright.io.cameras import read_cameras_and_unit, write_cameras
 from meshwright.report.metrics import read_metrics, write_metrics
@@ -265,3 +266,49 @@ def test_stereo_options_are_checked(opencv_pairs) -> None:
         calibrate_stereo_detections(*opencv_pairs, BOARD, flags="use-intrinsic-guess")
     with pytest.raises(ValidationError, match="no stereo image pairs"):
         calibrate_stereo_detections([], [], BOARD)
+
+
+def test_a_pair_with_an_image_of_another_size_is_skipped(opencv_pairs, opencv_rig) -> None:
+    left, right = opencv_pairs
+    progress.reset_warnings()
+    stray_l = PatternDetection("left.jpg", (612, 459), None, reason="not found")
+    odd_r = dataclasses.replace(right[3], name="right_small.jpg", image_size=(320, 240))
+    rig = calibrate_stereo_detections([*left, stray_l, left[3]], [*right, right[0], odd_r], BOARD)
+    assert [r.name for r in rig.skipped] == [
+        "left.jpg | right01.jpg",
+        "left04.jpg | right_small.jpg",
+    ]
+    assert "left.jpg is 612x459 px" in rig.skipped[0].reason
+    assert "right_small.jpg is 320x240 px" in rig.skipped[1].reason
+    assert rig.rms == pytest.approx(opencv_rig.rms, rel=1e-9)
+    np.testing.assert_allclose(rig.T, opencv_rig.T, rtol=1e-9)
+    (warning,) = progress.collected_warnings()
+    assert "skipped 2 stereo pair(s)" in warning and "right_small.jpg 320x240" in warning
+    stereo = rig.metrics()["stereo"]
+    assert stereo["n_pairs"] == {"used": 13, "rejected": 0, "skipped": 2, "total": 15}
+    assert [s["name"] for s in stereo["skipped"]] == [r.name for r in rig.skipped]
+    assert "skipped left.jpg | right01.jpg" in rig.summary()
+    with pytest.raises(ValidationError, match=r"same size.*left.jpg 612x459.*--strict"):
+        calibrate_stereo_detections([*left, stray_l], [*right, right[0]], BOARD, strict=True)
+
+
+def test_pairs_keep_their_detected_points(opencv_pairs, opencv_rig) -> None:
+    left, right = opencv_pairs
+    by_name = {d.name: d for d in (*left, *right)}
+    for pair in opencv_rig.pairs:
+        assert pair.points_left is not None and pair.points_right is not None
+        np.testing.assert_array_equal(pair.points_left, by_name[pair.left_name].points)
+        assert pair.points_right.shape == pair.residuals_right.shape
+    # the renumbered right image holds the same points in another order
+    turned = next(p for p in opencv_rig.pairs if p.right_name == "right02.jpg")
+    assert not np.array_equal(turned.points_right, by_name["right02.jpg"].points)
+    np.testing.assert_allclose(
+        np.sort(turned.points_right, axis=0), np.sort(by_name["right02.jpg"].points, axis=0)
+    )
+
+
+def test_cameras_of_different_sizes_are_refused(opencv_pairs) -> None:
+    left, right = opencv_pairs
+    big = tuple(dataclasses.replace(d, image_size=(1280, 960)) for d in right)
+    with pytest.raises(ValidationError, match="differ in size: 640x480 and 1280x960"):
+        calibrate_stereo_detections(left, big, BOARD)

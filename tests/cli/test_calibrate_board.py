@@ -171,3 +171,95 @@ def test_help_documents_units(root: typer.Typer) -> None:
         assert "metres" in text and "pixels" in text and "COLSxROWS" in text
     res = CliRunner().invoke(root, ["calibrate", "stereo", "--help"], terminal_width=200)
     assert "--left IMG..." in res.output and "--right IMG..." in res.output
+
+
+def test_an_image_of_another_size_is_skipped_and_reported(
+    root: typer.Typer, data_dir: Path, tmp_path: Path
+) -> None:
+    """left.jpg (612x459, no board) lies beside the views; a half-size copy of a view too."""
+    import cv2
+
+    small = tmp_path / "left01_small.png"
+    cv2.imwrite(str(small), cv2.resize(cv2.imread(_images(data_dir, "left")[0]), (320, 240)))
+    stray = str(data_dir / OPENCV_SET / "left.jpg")
+    out = tmp_path / "cams.json"
+    args = ["calibrate", "chessboard", stray, *_images(data_dir, "left"), str(small)]
+    res = CliRunner().invoke(root, [*args, "--flags", "fix-aspect-ratio", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "skipped 2 image(s)" in res.output and "left.jpg 612x459" in res.output
+    assert "left01_small.png 320x240" in res.output
+    metrics = read_metrics(out.with_name("cams.metrics.json"))
+    cal = metrics["calibration"]
+    assert [s["name"] for s in cal["skipped"]] == ["left.jpg", "left01_small.png"]
+    assert cal["n_views"] == {"used": 13, "rejected": 0, "skipped": 2, "total": 15}
+    assert cal["rms"]["value"] == pytest.approx(0.178, abs=0.0005)  # as without the strays
+    assert any("left.jpg" in w for w in metrics["warnings"])
+    report = tmp_path / "cams_report"
+    assert metrics["report"] == str(report / "report.html")
+    for name in ("report.html", "view_rms.png", "coverage.png", "residual_vectors.png"):
+        assert (report / name).is_file()
+    page = (report / "report.html").read_text()
+    assert "left01_small.png" in page and "Skipped images" in page
+    # --strict refuses them, and writes nothing
+    out2 = tmp_path / "strict.json"
+    res = CliRunner().invoke(root, [*args, "--strict", "--out", str(out2)])
+    assert isinstance(res.exception, ValidationError)
+    assert "left.jpg 612x459" in str(res.exception) and "--strict" in str(res.exception)
+    assert not out2.exists() and not (tmp_path / "strict_report").exists()
+
+
+def test_report_folder_options(root: typer.Typer, data_dir: Path, tmp_path: Path) -> None:
+    images = _images(data_dir, "left")[:6]
+    out = tmp_path / "a.json"
+    res = CliRunner().invoke(
+        root, ["calibrate", "chessboard", *images, "--out", str(out), "--no-report"]
+    )
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "a.metrics.json"]
+    assert "report" not in read_metrics(tmp_path / "a.metrics.json")
+    res = CliRunner().invoke(
+        root,
+        ["calibrate", "chessboard", *images, "--out", str(out), "--report", str(tmp_path / "r")],
+    )
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "r" / "report.html").is_file() and not (tmp_path / "a_report").exists()
+    blocker = tmp_path / "b_report"
+    blocker.write_text("a file where the report folder would go")
+    res = CliRunner().invoke(
+        root, ["calibrate", "chessboard", *images, "--out", str(tmp_path / "b.json")]
+    )
+    assert isinstance(res.exception, MeshwrightError) and "b_report" in str(res.exception)
+    assert not (tmp_path / "b.json").exists()  # refused before any work
+    res = CliRunner().invoke(
+        root,
+        ["calibrate", "chessboard", *images, "--out", str(out), "--report", "x", "--no-report"],
+    )
+    assert isinstance(res.exception, ValidationError) and "not both" in str(res.exception)
+
+
+def test_stereo_skips_the_pair_of_another_size_and_reports(
+    root: typer.Typer, data_dir: Path, tmp_path: Path
+) -> None:
+    folder = data_dir / OPENCV_SET
+    out = tmp_path / "rig.json"
+    args = ["calibrate", "stereo", "--left", str(folder / "left.jpg"), *_images(data_dir, "left")]
+    args += ["--right", str(folder / "right.jpg"), *_images(data_dir, "right"), "--out", str(out)]
+    res = CliRunner().invoke(root, args)
+    assert res.exit_code == 0, res.output
+    assert "skipped 1 stereo pair(s)" in res.output
+    stereo = read_metrics(tmp_path / "rig.metrics.json")["calibration"]["stereo"]
+    assert [s["name"] for s in stereo["skipped"]] == ["left.jpg | right.jpg"]
+    assert stereo["n_pairs"]["used"] == 13
+    report = tmp_path / "rig_report"
+    for name in ("report.html", "pair_rms.png", "coverage_left.png", "coverage_right.png"):
+        assert (report / name).is_file()
+    res = CliRunner().invoke(root, [*args[:-2], "--out", str(tmp_path / "s.json"), "--strict"])
+    assert isinstance(res.exception, ValidationError) and "left.jpg 612x459" in str(res.exception)
+
+
+def test_help_names_methods_not_documents(root: typer.Typer) -> None:
+    for command in ("chessboard", "stereo"):
+        res = CliRunner().invoke(root, ["calibrate", command, "--help"], terminal_width=200)
+        text = " ".join(res.output.split())
+        assert "--report" in text and "--no-report" in text and "skipped" in text
+        assert "seed" not in text.lower() and "eq." not in text

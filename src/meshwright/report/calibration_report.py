@@ -927,8 +927,9 @@ def write_dlt_report(
         for name in ("fx", "fy", "cx", "cy"):
             note = f"± {std[name]:.3g} px" if name in std else None
             entry[name] = quantity(getattr(c.camera, name), "px", note=note)
+        refined = c.covariance is not None
         for name, value in zip(DISTORTION_NAMES, c.camera.dist, strict=True):
-            note = f"± {std[name]:.3g}" if name in std else None
+            note = f"± {std[name]:.3g}" if name in std else ("held fixed" if refined else None)
             entry[name] = quantity(float(value), "", note=note)
         entry["skew_linear"] = quantity(c.skew, "px")
         entry["center"] = quantity(c.camera.center.tolist(), u)
