@@ -20,6 +20,7 @@ from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.io.gltf import read_glb, write_glb
 from meshwright.io.obj import read_obj, write_obj
+from meshwright.io.off import read_off, write_off
 from meshwright.io.pcd import read_pcd, write_pcd
 from meshwright.io.ply import read_ply, write_ply
 
@@ -55,7 +56,7 @@ def _tiny_mesh(*, textured: bool) -> Mesh:
 def _seeds(folder: Path) -> dict[str, list[bytes]]:
     """Tiny valid files of every variant, as bytes."""
     folder.mkdir(parents=True, exist_ok=True)
-    seeds: dict[str, list[bytes]] = {".ply": [], ".obj": [], ".glb": [], ".pcd": []}
+    seeds: dict[str, list[bytes]] = {".ply": [], ".obj": [], ".glb": [], ".pcd": [], ".off": []}
     cloud, mesh = _tiny_cloud(), _tiny_mesh(textured=False)
     for i, (binary, order) in enumerate([(True, "<"), (True, ">"), (False, "<")]):
         for j, obj in enumerate((cloud, mesh)):
@@ -69,6 +70,11 @@ def _seeds(folder: Path) -> dict[str, list[bytes]]:
     p = folder / "seed.glb"
     write_glb(_tiny_mesh(textured=True), p)
     seeds[".glb"].append(p.read_bytes())
+    for k, obj in enumerate((mesh, mesh.replace(vertex_colors=None), cloud)):
+        p = folder / f"seed{k}.off"
+        write_off(obj, p)
+        seeds[".off"].append(p.read_bytes())
+    seeds[".off"].append(b"OFF 4 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3 255 0 0\n3 0 1 2\n")
     p = folder / "seed.obj"
     write_obj(mesh, p)
     seeds[".obj"].append(p.read_bytes())
@@ -111,6 +117,7 @@ _READERS: dict[str, Reader] = {
     ".obj": read_obj,
     ".glb": read_glb,
     ".pcd": read_pcd,
+    ".off": read_off,
 }
 _damages = st.tuples(
     st.integers(0, 2**20),

@@ -57,7 +57,7 @@ def test_obj_line_and_point_records_are_counted(tmp_path: Path) -> None:
     assert "ignored 1 point record ('p')" in _notes(mesh)
 
 
-@pytest.mark.parametrize("suffix", [".ply", ".obj", ".glb", ".ply-ascii"])
+@pytest.mark.parametrize("suffix", [".ply", ".obj", ".glb", ".ply-ascii", ".off"])
 def test_vertices_without_faces_are_a_point_cloud_in_every_reader(
     tmp_path: Path, suffix: str
 ) -> None:
@@ -69,6 +69,8 @@ def test_vertices_without_faces_are_a_point_cloud_in_every_reader(
         path.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in vertices.tolist()))
     elif suffix == ".glb":
         write_glb(empty, path)
+    elif suffix == ".off":
+        save(empty, path)
     else:
         write_ply(empty, path, binary=suffix == ".ply")  # a 'face' element with 0 rows
     back = load(path)
@@ -110,7 +112,7 @@ def test_reference_meshes_read_with_the_faces_trimesh_reads(data_dir: Path) -> N
 
 def test_write_then_read_of_every_mesh_format_keeps_a_cloud_a_cloud(tmp_path: Path) -> None:
     cloud = PointCloud(np.random.default_rng(6).normal(size=(10, 3)), unit="m")
-    for suffix in (".ply", ".obj", ".glb"):
+    for suffix in (".ply", ".obj", ".glb", ".off"):
         save(cloud, tmp_path / f"c{suffix}")
         back = load(tmp_path / f"c{suffix}")
         assert isinstance(back, PointCloud) and len(back) == 10, suffix

@@ -14,7 +14,7 @@ from meshwright.io.registry import CAMERA_SUFFIXES, format_for, load, save
 
 POINT_ONLY = {".xyz", ".pts", ".csv", ".txt", ".pcd", ".las", ".laz", ".cpts", ".edg", ".trj"}
 MESH_ONLY = {".obj", ".glb"}
-GEOMETRY = POINT_ONLY | MESH_ONLY | {".ply"}
+GEOMETRY = POINT_ONLY | MESH_ONLY | {".ply", ".off"}
 
 
 def _is_cameras(obj: Any) -> bool:

@@ -22,6 +22,7 @@ FORMATS: dict[str, tuple[str, str | None, str | None]] = {
     ".ply": ("meshwright.io.ply", "read_ply", "write_ply"),
     ".obj": ("meshwright.io.obj", "read_obj", "write_obj"),
     ".glb": ("meshwright.io.gltf", "read_glb", "write_glb"),
+    ".off": ("meshwright.io.off", "read_off", "write_off"),
     ".gltf": ("meshwright.io.gltf", "read_glb", None),
     ".pcd": ("meshwright.io.pcd", "read_pcd", "write_pcd"),
     ".xyz": ("meshwright.io.xyz", "read_xyz", "write_xyz"),
