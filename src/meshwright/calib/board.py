@@ -410,14 +410,16 @@ def detect_patterns(
     names: Sequence[str] | None = None,
     detector: str = "auto",
     subpix_window: int | None = None,
+    description: str = "finding the board",
 ) -> tuple[PatternDetection, ...]:
-    """Find ``board`` in each of ``images`` (paths or arrays), in order.
+    """Find ``board`` in each of ``images`` (paths or arrays), in order, with a progress bar.
 
     Args:
         images: image files (str / PathLike) or arrays as for :func:`detect_pattern`.
         board: the board.
         names: one name per image; default: the file names, or ``view<i>`` for arrays.
         detector, subpix_window: see :func:`detect_pattern`.
+        description: the progress bar's label.
 
     Returns:
         one PatternDetection per image (found or not, with the reason).
@@ -447,7 +449,7 @@ def detect_patterns(
         if len(labels) != len(items):
             raise ValidationError(f"`names` has {len(labels)} entries for {len(items)} images")
     out = []
-    for item, label in track(list(zip(items, labels, strict=True)), "finding the board"):
+    for item, label in track(list(zip(items, labels, strict=True)), description):
         image = read_gray_image(item) if isinstance(item, str | os.PathLike) else item
         out.append(
             detect_pattern(image, board, name=label, detector=detector, subpix_window=subpix_window)

@@ -580,17 +580,6 @@ def drop_odd_sizes(
     return kept, size, skipped
 
 
-def image_size_of(detections: Sequence[PatternDetection], label: str = "") -> tuple[int, int]:
-    """The common (width, height) of the detections' images; differing sizes are an error."""
-    sizes = {d.image_size for d in detections}
-    if len(sizes) != 1:
-        listing = ", ".join(f"{d.name} {d.image_size[0]}x{d.image_size[1]}" for d in detections)
-        raise ValidationError(
-            f"{label}all calibration images must have the same size, got {listing}"
-        )
-    return next(iter(sizes))
-
-
 def rejection_reason(
     rms: np.ndarray, reject_factor: float | None, max_rms: float | None
 ) -> tuple[int, str] | None:

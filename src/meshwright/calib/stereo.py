@@ -770,6 +770,7 @@ def calibrate_stereo(
             names=_names(items, side),
             detector=detector,
             subpix_window=subpix_window,
+            description=f"finding the board in the {side} images",
         )
         for items, side in ((left_items, "left"), (right_items, "right"))
     )
