@@ -56,6 +56,43 @@ def test_normals_consistent_and_towards(root: typer.Typer, tmp_path: Path) -> No
     assert np.all(np.einsum("ij,ij->i", load(out).normals, got.points) < -0.95)
 
 
+def test_normals_with_a_radius_below_the_spacing(root: typer.Typer, tmp_path: Path) -> None:
+    from meshwright.core.errors import CheckFailedError, DegenerateGeometryError
+
+    truth = sphere_scene(1.0).sample_surface(2000, seed=0)  # spacing ~0.04 m
+    src = tmp_path / "in.ply"
+    save(truth.replace(normals=None, unit="m"), src)
+    out = tmp_path / "n.ply"
+    result = CliRunner().invoke(
+        root, ["cloud", "normals", str(src), "--radius", "1e-9", "--out", str(out)]
+    )
+    assert isinstance(result.exception, DegenerateGeometryError)
+    text = str(result.exception)
+    assert "no point got a normal" in text and "--radius 1e-09 m holds fewer than 3" in text
+    assert "less than a thousandth of the point spacing" in result.output
+    assert not out.exists()
+    # a radius that leaves almost every point alone: written, flagged, exit 3
+    result = CliRunner().invoke(
+        root, ["cloud", "normals", str(src), "--radius", "0.03", "--out", str(out)]
+    )
+    # the real entry point turns CheckFailedError into "failed: ..." and exit 3
+    assert isinstance(result.exception, CheckFailedError), result.output
+    got = load(out)
+    valid = got.attributes["normal_valid"]
+    assert np.all(np.isfinite(got.normals))
+    metrics = read_metrics(out.with_name("n.metrics.json"))
+    assert metrics["status"] == "failed" and "got no normal of their own" in metrics["failures"][0]
+    assert metrics["normals"]["valid_normals"] == int(valid.sum()) < 200
+    # with a sane radius every normal is valid and outward
+    result = CliRunner().invoke(
+        root, ["cloud", "normals", str(src), "--radius", "0.3", "--out", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    got = load(out)
+    assert got.attributes["normal_valid"].all()
+    assert np.all(np.einsum("ij,ij->i", got.normals, got.points) > 0.9)
+
+
 def test_segment_explode_and_plane(root: typer.Typer, tmp_path: Path) -> None:
     rng = np.random.default_rng(1)
     floor = np.c_[rng.uniform(0, 2, (1500, 2)), rng.normal(0, 0.001, 1500)]

@@ -72,6 +72,49 @@ def test_radius_mode_reports_isolated_points() -> None:
     assert np.all(np.isfinite(_nrm(est)))
 
 
+def test_too_small_radius_gives_flagged_nan_free_normals() -> None:
+    truth = plane_scene(1.0).sample_surface(2000, seed=7)
+    est = estimate_normals(truth.replace(normals=None), k=10, radius=1e-9)
+    valid = est.attributes["normal_valid"]
+    assert valid.dtype == np.uint8 and not valid.any()
+    assert est.meta["normals_degenerate"] == 2000
+    assert np.all(np.isfinite(_nrm(est))) and np.allclose(_nrm(est), [0.0, 0.0, 1.0])
+    assert np.all(np.isnan(est.attributes["curvature"]))
+
+
+def test_degenerate_points_take_the_nearest_valid_normal() -> None:
+    # a tilted plane patch plus two far points, each alone within the radius
+    rng = np.random.default_rng(8)
+    xy = rng.uniform(0, 1, (800, 2))
+    plane = np.c_[xy, 0.5 * xy[:, 0]]  # normal ~ (-0.447, 0, 0.894)
+    pts = np.r_[plane, [[0.2, 0.2, 3.0], [0.9, 0.1, -3.0]]]
+    est = estimate_normals(PointCloud(pts), k=10, radius=0.2)
+    valid = est.attributes["normal_valid"].astype(bool)
+    assert valid[:800].all() and not valid[800:].any()
+    truth = np.array([-0.5, 0.0, 1.0]) / np.sqrt(1.25)
+    assert _angle_deg(_nrm(est)[800:], np.tile(truth, (2, 1))).max() < 1e-6
+    # collinear neighbourhoods are degenerate too: a line of points beside the patch
+    line = np.c_[np.linspace(5, 6, 50), np.zeros(50), np.zeros(50)]
+    est = estimate_normals(PointCloud(np.r_[plane, line]), k=10, radius=0.2)
+    assert not est.attributes["normal_valid"][800:].any()
+    assert est.attributes["normal_valid"][:800].all()
+
+
+def test_subset_propagation_orients_large_clouds_like_the_full_graph() -> None:
+    truth = _sphere(6000, seed=9)
+    est = estimate_normals(truth.replace(normals=None), k=15)
+    rng = np.random.default_rng(9)
+    scrambled = est.replace(normals=_nrm(est) * rng.choice([-1.0, 1.0], len(est))[:, None])
+    full = orient_normals_consistent(scrambled, k=10)
+    part = orient_normals_consistent(scrambled, k=10, max_points=1500)
+    for out in (full, part):
+        assert np.all(np.einsum("ij,ij->i", _nrm(out), truth.points) > 0)
+        assert np.all(out.attributes["orientation_component"] == 0)
+    assert np.array_equal(_nrm(full), _nrm(part))
+    with pytest.raises(ValidationError, match="max_points"):
+        orient_normals_consistent(scrambled, max_points=10)
+
+
 def test_inputs_not_mutated_and_attributes_follow() -> None:
     truth = _sphere(500)
     before = _nrm(truth).copy()

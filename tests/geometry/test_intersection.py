@@ -13,7 +13,12 @@ import typer
 from typer.testing import CliRunner
 
 from meshwright.core import Camera, CollinearityCamera, MeshwrightError, RigidTransform
-from meshwright.core.errors import FormatError, TooFewPointsError, ValidationError
+from meshwright.core.errors import (
+    DegenerateGeometryError,
+    FormatError,
+    TooFewPointsError,
+    ValidationError,
+)
 from meshwright.core.observations import Observations
 from meshwright.geometry import intersection, intersection_kernel
 from meshwright.geometry.intersection import (
@@ -273,9 +278,54 @@ def test_flags_one_ray_tiny_angle_and_behind() -> None:
     uv3 = np.concatenate([uv2, uv2[:1]])
     uv3[1:3, 0] = np.nan  # point 0 seen by camera 0 and its copy only
     res3 = intersect_dense(same, uv3)
-    assert res3.flags[0] == IntersectionFlag.SINGULAR | IntersectionFlag.SMALL_ANGLE
+    assert res3.flags[0] == (
+        IntersectionFlag.SINGULAR | IntersectionFlag.SMALL_ANGLE | IntersectionFlag.NO_BASELINE
+    )
     assert np.isnan(res3.points[0]).all() and res3.angle_deg[0] == 0.0
     assert res3.good[2] and not res3.good[0]
+
+
+def test_cameras_sharing_one_centre_give_no_good_point() -> None:
+    """Observations made with a baseline, cameras that (wrongly) share one centre: every ray
+    passes through that centre, so the solver's only intersection is the centre itself."""
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-0.5, 0.5, (20, 3))
+    true = [
+        look_at(intrinsics(name=f"c{i}"), (x, -3.0, 0.0), (0, 0, 0)) for i, x in enumerate((-1, 1))
+    ]
+    uv = project_all(true, X)
+    same = [c.replace(t=-c.R @ np.array([0.0, -3.0, 0.0])) for c in true]
+    with pytest.raises(DegenerateGeometryError, match="the cameras share one projection centre"):
+        intersect_dense(same, uv)
+    with pytest.raises(DegenerateGeometryError, match="no baseline"):
+        intersect(same, Observations.from_arrays(uv, camera_names=["c0", "c1"]))
+    # a rotating pair at one centre plus a camera elsewhere (observations consistent with
+    # them): points seen by the pair alone are NO_BASELINE, the others are good
+    pair = [
+        look_at(intrinsics(name=f"p{i}"), (0.0, -3.0, 0.0), (x, 0, 0))
+        for i, x in enumerate((-0.2, 0.2))
+    ]
+    third = look_at(intrinsics(name="q"), (1.5, -2.5, 1.0), (0, 0, 0))
+    uv3 = project_all([*pair, third], X) + rng.normal(0, 0.2, (3, 20, 2))
+    uv3[2, :5] = np.nan
+    res = intersect_dense([*pair, third], uv3)
+    assert res.good[5:].all() and not res.good[:5].any()
+    assert np.all(res.flags[:5] & IntersectionFlag.NO_BASELINE)
+    assert not np.any(res.flags[5:] & IntersectionFlag.NO_BASELINE)
+    assert res.flag_counts()["NO_BASELINE"] == 5
+    # two rotating pairs at two centres, each point seen by one pair only: the error names it
+    other = [
+        look_at(intrinsics(name=f"o{i}"), (2.0, -2.0, 0.0), (0, x, 0))
+        for i, x in enumerate((-0.2, 0.2))
+    ]
+    uv4 = project_all([*pair, *other], X)
+    uv4[:2, 10:] = np.nan
+    uv4[2:, :10] = np.nan
+    with pytest.raises(
+        DegenerateGeometryError,
+        match="the cameras that see each of the 20 points share one projection centre: no baseline",
+    ):
+        intersect_dense([*pair, *other], uv4)
 
 
 def test_point_behind_a_camera_is_flagged() -> None:
@@ -450,8 +500,9 @@ def test_cli_triangulate_writes_ply_with_covariance(tmp_path: Path) -> None:
     np.testing.assert_array_equal(cloud.attributes["sigma0"], expected.sigma0[solved])
     np.testing.assert_array_equal(cloud.attributes["flags"], expected.flags[solved])
     assert "covariance_apriori_8" in cloud.attributes
-    metrics = json.loads((out.parent / "metrics.json").read_text())["triangulate"]
+    metrics = json.loads(out.with_name("points.metrics.json").read_text())["triangulate"]
     assert metrics["solved"] == 39 and metrics["flags"]["TOO_FEW_RAYS"] == 1
+    assert metrics["flags"]["NO_BASELINE"] == 0 and metrics["unit"] == "m"
     assert metrics["rms"]["unit"] == "px"
     assert metrics["rms"]["value"] == pytest.approx(expected.rms)
 
@@ -472,3 +523,21 @@ def test_cli_triangulate_names_missing_cameras(tmp_path: Path) -> None:
     assert "img2.png" in str(result.exception) and not out.exists()
     help_text = CliRunner().invoke(app, ["--help"]).output
     assert "pixels" in help_text and "degrees" in help_text
+
+
+def test_cli_triangulate_refuses_cameras_sharing_one_centre(tmp_path: Path) -> None:
+    from meshwright.cli.triangulate import register
+    from meshwright.io.cameras import write_cameras
+
+    cams_path, obs_path, cams, _ = cli_inputs(tmp_path)
+    centre = cams[0].center
+    write_cameras([c.replace(t=-c.R @ centre) for c in cams], cams_path, unit="m")
+    app = typer.Typer()
+    register(app)
+    out = tmp_path / "points.ply"
+    result = CliRunner().invoke(
+        app, ["--cameras", str(cams_path), "--observations", str(obs_path), "--out", str(out)]
+    )
+    assert isinstance(result.exception, DegenerateGeometryError)
+    assert "the cameras share one projection centre: no baseline" in str(result.exception)
+    assert not out.exists() and not out.with_name("points.metrics.json").exists()

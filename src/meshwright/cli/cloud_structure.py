@@ -14,6 +14,7 @@ import numpy as np
 import typer
 
 from meshwright.cli import common
+from meshwright.core import progress
 from meshwright.core.errors import ValidationError
 from meshwright.core.pointcloud import PointCloud
 
@@ -56,46 +57,90 @@ def register(app: typer.Typer) -> None:
             str | None,
             typer.Option(
                 help="Orient normals towards this viewpoint 'x,y,z' (cloud's unit); without "
-                "it they are oriented consistently by propagation (outwards on closed shapes)."
+                "it they are oriented consistently by propagation (outwards on closed shapes; "
+                "clouds over 2,000,000 points are propagated on a random subset of that size "
+                "and the rest follow their nearest subset points)."
             ),
         ] = None,
     ) -> None:
-        """PCA normals and curvature (attribute `curvature`, surface variation, unitless)."""
+        """PCA normals and curvature (attribute `curvature`, surface variation, unitless) and
+        `normal_valid` (0 where fewer than 3 neighbours, or collinear ones, gave no normal:
+        those take the nearest valid point's normal). Exit 3 when over 90 % are invalid."""
         from meshwright.cloud.normals import (
+            PROPAGATION_POINTS,
             estimate_normals,
             orient_normals_consistent,
             orient_normals_towards,
         )
+        from meshwright.core.errors import DegenerateGeometryError
+        from meshwright.core.progress import status, warn
         from meshwright.report.metrics import quantity
 
+        if radius is not None and not (radius > 0 and np.isfinite(radius)):
+            raise ValidationError(f"`--radius` must be a finite length > 0, got {radius!r}")
         view = _parse_xyz(towards, "--towards") if towards is not None else None
         cloud = common.load_cloud(cloud_in, min_points=3)
-        common.check_length(radius, "--radius", cloud.points, common.unit_of(cloud))
-        result = estimate_normals(cloud, k=k, radius=radius)
+        unit = common.unit_of(cloud)
+        common.check_length(radius, "--radius", cloud.points, unit)
+        with status("estimating normals"):
+            result = estimate_normals(cloud, k=k, radius=radius)
+        n = len(result)
+        valid = np.asarray(result.attributes["normal_valid"], dtype=bool)
+        n_invalid = int(n - np.count_nonzero(valid))
+        spacing = common.data_scale(cloud.points)[1]
+        hint = (
+            f"--radius {common.length_text(radius, unit)} holds fewer than 3 neighbours "
+            f"(the point spacing is {common.length_text(spacing, unit)}; use a radius of a "
+            "few spacings)"
+            if radius is not None
+            else "the neighbourhoods are collinear or duplicate points (raise --k)"
+        )
+        if n_invalid == n:
+            raise DegenerateGeometryError(
+                f"no point got a normal: every neighbourhood is degenerate; {hint}"
+            )
         if view is not None:
             result = orient_normals_towards(result, view)
         else:
-            result = orient_normals_consistent(result, k=min(k, 10))
-            attrs = {n: v for n, v in result.attributes.items() if n != "orientation_component"}
+            with status("orienting normals"):
+                result = orient_normals_consistent(result, k=min(k, 10))
+            attrs = {
+                name: v for name, v in result.attributes.items() if name != "orientation_component"
+            }
             result = result.replace(attributes=attrs)
         curv = result.attributes["curvature"]
-        degenerate = int(np.count_nonzero(np.isnan(curv)))
-        median = float(np.nanmedian(curv)) if degenerate < len(curv) else float("nan")
+        median = float(np.nanmedian(curv))
+        share = n_invalid / n
         metrics = {
-            "points": len(result),
+            "points": n,
             "k": k,
-            "radius": None if radius is None else quantity(radius, common.unit_of(cloud)),
+            "radius": None if radius is None else quantity(radius, unit),
             "orientation": "towards" if towards is not None else "consistent",
-            "degenerate_neighbourhoods": degenerate,
+            "orientation_subset": (
+                PROPAGATION_POINTS if view is None and n > PROPAGATION_POINTS else None
+            ),
+            "valid_normals": n - n_invalid,
+            "degenerate_neighbourhoods": n_invalid,
+            "degenerate_share": share,
             "curvature_median": median,
         }
+        if share > common.FILTER_REMOVAL_LIMIT:
+            common.check_failed(
+                f"{n_invalid:,} of {n:,} points ({100 * share:.1f} %) got no normal of their "
+                f"own; {hint}"
+            )
+        elif n_invalid:
+            warn(
+                f"{n_invalid:,} of {n:,} points ({100 * share:.1f} %) have degenerate "
+                "neighbourhoods: they took the nearest valid normal (normal_valid = 0)"
+            )
         _finish(
             result,
             out,
             "normals",
             metrics,
-            f"{len(result)} normals, median curvature {median:.4g}, "
-            f"{degenerate} degenerate neighbourhoods -> {out}",
+            f"{n} normals ({n - n_invalid} valid), median curvature {median:.4g}, "
+            f"{n_invalid} degenerate neighbourhoods -> {out}",
         )
 
     @common.command(app, "segment")
@@ -138,11 +183,13 @@ def register(app: typer.Typer) -> None:
             "distance": quantity(distance, unit),
         }
         if method == "explode":
-            labels = explode(cloud, distance, min_size=min_size)
+            with progress.status("clustering by distance"):
+                labels = explode(cloud, distance, min_size=min_size)
         elif method == "plane":
-            found = segment_planes(
-                cloud, distance, max_planes=max_planes, min_inliers=max(3, min_size), seed=seed
-            )
+            with progress.status("RANSAC plane segmentation"):
+                found = segment_planes(
+                    cloud, distance, max_planes=max_planes, min_inliers=max(3, min_size), seed=seed
+                )
             labels = found.labels
             metrics["planes"] = [
                 {"plane": p.tolist(), "rms": quantity(r, unit)}
@@ -173,25 +220,76 @@ def register(app: typer.Typer) -> None:
         distance: Annotated[
             float | None,
             typer.Option(
-                help="Fuse points closer than this (cloud's unit) into their mean (seed 003)."
+                help="Fuse close points into their mean, in groups less than this wide "
+                "(cloud's unit): each point within half of it of the group's first point. "
+                "Pick it below a scan's own point spacing to fuse only the duplicates of "
+                "overlapping scans."
             ),
         ] = None,
     ) -> None:
         """Concatenate clouds (attribute `source`: input index) and optionally fuse close points."""
         from meshwright.cloud.merge import merge, merge_close_points
+        from meshwright.cloud.spacing import point_spacing
+        from meshwright.core import progress as status_output
         from meshwright.report.metrics import quantity
 
         if distance is not None and not (distance > 0 and np.isfinite(distance)):
             raise ValidationError(f"`--distance` must be a finite length > 0, got {distance!r}")
         clouds = [common.load_cloud(p) for p in clouds_in]
         merged = merge(clouds, source_attribute="source")
+        unit = common.unit_of(merged)
         n_in = len(merged)
-        if distance is not None:
-            merged = merge_close_points(merged, distance).cloud
-        metrics = {
+        metrics: dict[str, Any] = {
             "inputs": [str(p) for p in clouds_in],
             "points_in": n_in,
-            "points_out": len(merged),
-            "distance": None if distance is None else quantity(distance, common.unit_of(merged)),
+            "distance": None if distance is None else quantity(distance, unit),
         }
-        _finish(merged, out, "merge", metrics, f"{n_in} points in, {len(merged)} out -> {out}")
+        summary = f"{n_in:,} points in, {n_in:,} out -> {out}"
+        if distance is not None:
+            common.check_length(distance, "--distance", merged.points, unit)
+            spacings = {
+                p.name: point_spacing(c.points) for p, c in zip(clouds_in, clouds, strict=True)
+            }
+            denser = {k: v for k, v in spacings.items() if 0 < v < distance}
+            if denser:
+                name, sp = min(denser.items(), key=lambda kv: kv[1])
+                status_output.note(
+                    f"--distance {common.length_text(distance, unit)} is above the point spacing "
+                    f"of {name} ({common.length_text(sp, unit)}): neighbouring points of one "
+                    "scan fuse too, thinning it, not only duplicates of overlapping scans"
+                )
+            with status_output.status(
+                f"fusing points closer than {common.length_text(distance, unit)}"
+            ):
+                result = merge_close_points(merged, distance)
+            group, fused_cloud = result.group, result.cloud
+            m = len(fused_cloud)
+            source = merged.attributes["source"]
+            lo = np.full(m, np.iinfo(np.int64).max, np.int64)
+            hi = np.full(m, -1, np.int64)
+            np.minimum.at(lo, group, source)
+            np.maximum.at(hi, group, source)
+            sizes = np.bincount(group, minlength=m)
+            reach = np.linalg.norm(merged.points - fused_cloud.points[group], axis=1)
+            metrics.update(
+                {
+                    "fused": result.fused,
+                    "fused_share": result.fused / n_in if n_in else 0.0,
+                    "groups_of_several": int(np.count_nonzero(sizes > 1)),
+                    "groups_across_inputs": int(np.count_nonzero(lo != hi)),
+                    "largest_group": int(sizes.max()) if m else 0,
+                    "largest_reach": quantity(float(reach.max()) if n_in else 0.0, unit),
+                    "point_spacing": {k: quantity(v, unit) for k, v in spacings.items()},
+                }
+            )
+            common.check_removed_share(result.fused, n_in, "merging close points")
+            merged = fused_cloud
+            summary = (
+                f"{n_in:,} points in, {m:,} out: fused {result.fused:,} points "
+                f"({result.fused / n_in:.1%}) into {metrics['groups_of_several']:,} groups "
+                f"({metrics['groups_across_inputs']:,} joining several inputs), each output "
+                f"point within {common.length_text(float(reach.max()), unit)} of the points it "
+                f"absorbed -> {out}"
+            )
+        metrics["points_out"] = len(merged)
+        _finish(merged, out, "merge", metrics, summary)

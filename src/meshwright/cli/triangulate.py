@@ -2,8 +2,10 @@
 
 The command reads a cameras file and an observations CSV, intersects every point with
 :func:`meshwright.geometry.intersection.intersect`, writes the solved points to a PLY that
-carries their precision as properties, prints a summary and writes ``metrics.json`` beside the
-PLY. It holds no algorithm of its own.
+carries their precision and flags as properties, prints a summary and writes
+``OUT-stem.metrics.json`` beside the PLY. Cameras that share one projection centre (no
+baseline) are refused; points seen only from one centre are flagged ``NO_BASELINE`` and not
+counted as good. It holds no algorithm of its own.
 """
 
 from __future__ import annotations
@@ -61,9 +63,11 @@ def triangulate_command(
         Path,
         typer.Option(
             "--out",
-            help="Output PLY of the solved points (project unit) with properties cov_xx..cov_zz "
-            "(unit²), sigma0, rays, angle (degrees), flags, point_index; metrics.json is "
-            "written beside it.",
+            help="Output PLY of the solved points (project length unit) with properties "
+            "covariance_0..8 (length²), sigma0, rays, angle (degrees), flags (bits: 1 too few "
+            "rays, 2 small angle, 4 behind or in the plane of a camera, 8 not converged, "
+            "16 singular, 32 bad observation, 64 no baseline), point_index; "
+            "OUT-stem.metrics.json is written beside it.",
         ),
     ],
     sigma_px: Annotated[
@@ -103,10 +107,10 @@ def triangulate_command(
 ) -> None:
     """Intersect observed image points from several calibrated cameras (seed 000), with
     per-point covariance, sigma0 and residuals."""
+    from meshwright.core.progress import warn
     from meshwright.geometry.intersection import IntersectionFlag, intersect
-    from meshwright.io import save
     from meshwright.io.observations import read_observations
-    from meshwright.report.metrics import quantity, write_metrics
+    from meshwright.report.metrics import quantity
 
     cams, unit = _read_cameras(cameras)
     obs = read_observations(observations)
@@ -137,10 +141,20 @@ def triangulate_command(
     }
     if result.covariance_apriori is not None:
         attributes["covariance_apriori"] = result.covariance_apriori[solved]
-    save(PointCloud(result.points[solved], attributes=attributes, unit=unit), out)
+    common.save_output(
+        PointCloud(result.points[solved], attributes=attributes, unit=unit),
+        out,
+        what="triangulated point set",
+    )
+    n_no_baseline = result.flag_counts()["NO_BASELINE"]
+    if n_no_baseline:
+        warn(
+            f"{n_no_baseline} points are seen only from cameras that share one projection "
+            "centre (no baseline): flagged NO_BASELINE, not good"
+        )
 
     # summary: overall, per flag, per point
-    lu = unit or "unit"
+    lu = unit or ""
     s0_unit = "px" if obs.sigma is None or sigma_px is not None else "1"
     finite = np.isfinite(result.residuals).all(axis=1)
     v2 = np.where(finite, np.sum(np.nan_to_num(result.residuals) ** 2, axis=1), 0.0)
@@ -164,7 +178,7 @@ def triangulate_command(
     typer.echo(
         "  median precision (a posteriori) "
         + ", ".join(f"s{a} {s:.4g}" for a, s in zip("XYZ", med_sigma, strict=True))
-        + f" {lu}"
+        + (f" {lu}" if lu else "")
     )
     typer.echo(
         "  flagged: " + (", ".join(f"{k} {v}" for k, v in counts.items()) if counts else "none")
@@ -180,6 +194,7 @@ def triangulate_command(
         )
     metrics = {
         "triangulate": {
+            "unit": unit,
             "model": model,
             "points": len(result),
             "solved": len(solved),
@@ -204,7 +219,7 @@ def triangulate_command(
             ],
         }
     }
-    metrics_path = write_metrics(metrics, Path(out).parent / "metrics.json")
+    metrics_path = common.write_output_metrics(out, "triangulate", metrics["triangulate"])
     typer.echo(f"wrote {out} and {metrics_path}")
 
 

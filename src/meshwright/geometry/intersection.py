@@ -69,7 +69,7 @@ import numpy as np
 
 from meshwright.core.camera import Camera
 from meshwright.core.checks import check_array, check_positive, frozen
-from meshwright.core.errors import TooFewPointsError, ValidationError
+from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
 from meshwright.core.observations import Observations
 from meshwright.geometry import intersection_kernel as kernel
 from meshwright.geometry.intersection_kernel import IntersectionFlag
@@ -84,6 +84,7 @@ FAILED = (
     | IntersectionFlag.BEHIND_CAMERA
     | IntersectionFlag.NOT_CONVERGED
     | IntersectionFlag.SINGULAR
+    | IntersectionFlag.NO_BASELINE
 )
 
 
@@ -464,7 +465,14 @@ def _solve(
         sigma_apriori=apriori,
     )
     if not result.good.any():
-        counts = ", ".join(f"{k}: {v}" for k, v in result.flag_counts().items() if v)
+        flagged = result.flag_counts()
+        counts = ", ".join(f"{k}: {v}" for k, v in flagged.items() if v)
+        if flagged["NO_BASELINE"] == n_points:
+            raise DegenerateGeometryError(
+                f"no point could be intersected: the cameras that see each of the {n_points} "
+                "points share one projection centre: no baseline, so the depth along the rays "
+                f"is undetermined (flagged {counts}); check the cameras' positions"
+            )
         raise TooFewPointsError(
             f"no point could be intersected ({n_points} points, {m} observations; "
             f"flagged {counts or 'none'}): each point needs >= {min_rays} rays from cameras "
@@ -508,6 +516,30 @@ def _check_cameras(cameras: Sequence[Camera]) -> list[Camera]:
     return cams
 
 
+def check_baseline(cameras: Sequence[Camera]) -> None:
+    """Refuse cameras that all share one projection centre (a pure rotation: no baseline).
+
+    Rays from one centre meet only there, so no point has a depth; the solver would put every
+    point at the centre with a tiny sigma.
+
+    Raises:
+        DegenerateGeometryError: two or more cameras, all centres within
+            ``SAME_PLACE`` (1e-9) of the scene's scale of each other.
+    """
+    if len(cameras) < 2:
+        return
+    centres = np.array([c.center for c in cameras])
+    spread = float(np.linalg.norm(centres - centres[0], axis=1).max())
+    scale = float(np.linalg.norm(centres, axis=1).max())
+    if spread <= kernel.SAME_PLACE * scale:
+        where = ", ".join(f"{v:.6g}" for v in centres[0])
+        raise DegenerateGeometryError(
+            f"the cameras share one projection centre: no baseline (all {len(cameras)} "
+            f"cameras are at ({where})), so rays cannot be intersected; check the cameras' "
+            "translations (t = -R C for the centre C)"
+        )
+
+
 def intersect(
     cameras: Sequence[Camera],
     obs: Observations,
@@ -544,6 +576,8 @@ def intersect(
     Raises:
         ValidationError: a camera of ``obs`` is not in ``cameras`` (naming it), or bad options.
         TooFewPointsError: no point could be intersected (all flagged), with the flag counts.
+        DegenerateGeometryError: the observing cameras share one projection centre (no
+            baseline), or every point is seen only from cameras that do.
 
     Example:
         >>> from meshwright.synth import intrinsics, look_at
@@ -572,7 +606,8 @@ def intersect(
     if len(obs) == 0:
         raise TooFewPointsError("`obs` holds no observations")
     lut = np.array([index[n] for n in obs.camera_names], dtype=np.int64)
-    used = sorted(set(lut.tolist()))
+    used = sorted(set(lut[np.unique(obs.camera_index)].tolist()))
+    check_baseline([cams[i] for i in used])
     remap = np.full(len(cams), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     return _solve(
@@ -634,6 +669,7 @@ def intersect_dense(
         ids[seen] = np.arange(len(ci))
     if len(ci) == 0:
         raise TooFewPointsError("`uv` holds no finite observation")
+    check_baseline([cams[i] for i in np.unique(ci)])
     return _solve(
         cams,
         ci,

@@ -34,6 +34,13 @@ class IntersectionFlag(enum.IntFlag):
     NOT_CONVERGED = 8  #: coordinate change still above ``tol`` after ``max_iter`` iterations
     SINGULAR = 16  #: normal equations singular (parallel rays): not solved (NaN)
     BAD_OBSERVATION = 32  #: an observation could not be undistorted and was dropped
+    NO_BASELINE = 64  #: the point's cameras share one projection centre: depth undetermined
+
+
+#: Relative tolerance of "the same place": projection centres closer than this times the
+#: scene's scale (the largest of |centre| and |X|) share one centre; a point whose depth in
+#: a camera is below it lies in that camera's plane.
+SAME_PLACE = 1e-9
 
 
 class Workspace:
@@ -283,6 +290,19 @@ class RayChunk:
             J *= sw2
         return res, J, p[2]
 
+    def baseline(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(nc,) largest distance of a ray's projection centre from the first ray's, and the
+        scale it is compared with (the largest of |centre| and |X|), world unit."""
+        r, t = self.r, self.t
+        c = -np.stack([r[a] * t[0] + r[3 + a] * t[1] + r[6 + a] * t[2] for a in range(3)])
+        spread = np.sqrt(np.einsum("akn,akn->kn", c - c[:, :1], c - c[:, :1])).max(axis=0)
+        scale = np.sqrt(np.einsum("akn,akn->kn", c, c)).max(axis=0)
+        with np.errstate(invalid="ignore"):
+            size = np.sqrt(np.einsum("an,an->n", X, X))
+        spread = np.broadcast_to(spread, (self.nc,))
+        scale = np.fmax(np.broadcast_to(scale, (self.nc,)), size)
+        return spread, scale
+
     def max_angle(self) -> np.ndarray:
         """(nc,) largest angle between two rays of each point, degrees, from the observed rays
         ``R^T (x, y, 1)``."""
@@ -334,14 +354,16 @@ def solve_chunk(
     refresh = True
     for it in range(1, pb.max_iter + 1):
         if refresh or pb.model == "seed":
-            res, J, _ = ch.evaluate(X)
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                res, J, _ = ch.evaluate(X)
             assert J is not None
             np.einsum("ajn,bjn->abn", J, J, optimize=False, out=N)
             b = np.einsum("ajn,jn->an", J, res, optimize=False)
             _, ok = solve_sym3(N, out=Ni)
         else:  # A'A (and its inverse) no longer changes: only A'l is recomputed
-            res, _, _ = ch.evaluate(X, jacobian=False)
-            b = ch.gradient(res)
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                res, _, _ = ch.evaluate(X, jacobian=False)
+                b = ch.gradient(res)
         dX = np.einsum("abn,bn->an", Ni, b, optimize=False)
         live = ~done
         if live.all():
@@ -368,12 +390,17 @@ def solve_chunk(
     if singular.any():
         X[:, singular] = np.nan
         ninv[:, :, singular] = np.nan
-    res, _, pz = ch.evaluate(X, jacobian=False)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        res, _, pz = ch.evaluate(X, jacobian=False)
     # v'v at the converged point: the seed's v = A x̂ - l of the last iteration is -l there,
     # up to terms of order |x̂|² (below tol²)
     vv = np.einsum("jn,jn->n", res, res, optimize=False)
+    spread, scale = ch.baseline(X)
     with np.errstate(invalid="ignore"):
-        flags[(pz <= 0).any(axis=0) & ~singular] |= int(flag.BEHIND_CAMERA)
+        # behind a camera, or in its plane (at its centre: the rays of cameras that share a
+        # centre all meet there)
+        flags[(pz <= SAME_PLACE * scale).any(axis=0) & ~singular] |= int(flag.BEHIND_CAMERA)
+        flags[spread <= SAME_PLACE * scale] |= int(flag.NO_BASELINE)
         angle = ch.max_angle()
         flags[angle < pb.min_angle_deg] |= int(flag.SMALL_ANGLE)
     if ch.sw is not None:
