@@ -80,3 +80,73 @@ def test_merge_close_points_count_on_jittered_grid() -> None:
     expected = base.copy()
     expected[pick] = (base[pick] + dup) / 2
     assert np.allclose(out.points, expected)
+
+
+def _check_guarantees(points: np.ndarray, d: float) -> tuple[int, int]:
+    """Assert what merge_close_points guarantees on ``points``; returns (in, out) counts."""
+    from scipy.spatial import cKDTree
+
+    cloud = PointCloud(points)
+    mean, group = merge_close_points(cloud, d)
+    first, group_first = merge_close_points(cloud, d, keep="first")
+    assert np.array_equal(group, group_first)
+    # every output point lies closer than d to each input point it absorbed
+    assert np.all(np.linalg.norm(points - mean.points[group], axis=1) < d)
+    # every member lies closer than d / 2 to its group's first point (the representative)
+    assert np.all(np.linalg.norm(points - first.points[group], axis=1) < d / 2)
+    # representatives (keep="first") are at least d / 2 apart: no two outputs closer
+    if len(first) > 1:
+        gap, _ = cKDTree(first.points).query(first.points, k=2)
+        assert gap[:, 1].min() >= d / 2
+    # each mean lies within d / 2 of its representative
+    assert np.all(np.linalg.norm(mean.points - first.points, axis=1) < d / 2)
+    return len(points), len(mean)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_merge_close_points_guarantees_on_random_clouds(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 3000))
+    points = rng.uniform(0, 1, (n, 3)) * rng.uniform(0.05, 3, 3)
+    _check_guarantees(points, float(rng.uniform(0.005, 0.5)))
+
+
+def test_merge_close_points_does_not_chain_along_a_dense_line() -> None:
+    # 1,000 points 0.1 apart: single linkage at 1.0 joined them all into one point
+    points = np.c_[np.arange(1000) * 0.1, np.zeros(1000), np.zeros(1000)]
+    _, n_out = _check_guarantees(points, 1.0)
+    result = merge_close_points(PointCloud(points), 1.0)
+    assert n_out == 200 and result.fused == 800  # groups of 5: within 0.5 of their first
+    assert np.bincount(result.group).max() == 5
+
+
+def test_merge_close_points_memory_guard() -> None:
+    from meshwright.core.errors import ResourceError
+    from meshwright.core.resources import set_memory_budget
+
+    set_memory_budget(1000)
+    try:
+        with pytest.raises(ResourceError, match="merge grid"):
+            merge_close_points(_grid(), 0.1)
+    finally:
+        set_memory_budget(None)
+
+
+@pytest.mark.slow
+def test_merge_close_points_keeps_most_of_two_bunny_scans(data_dir) -> None:
+    from meshwright.io import load
+
+    folder = data_dir / "scans" / "stanford_bunny"
+    both = merge([load(folder / "bun000.ply"), load(folder / "bun045.ply")], source_attribute="s")
+    n_in, n_out = _check_guarantees(both.points, 0.001)
+    # the chained single-linkage groups kept 1,275 of the 80,353 points
+    assert n_in == 80_353 and n_out == 75_988, n_out
+    result = merge_close_points(both, 0.001)
+    assert result.fused == n_in - n_out
+    # duplicates of the two scans were fused: groups holding points of both
+    src = both.attributes["s"]
+    lo = np.full(n_out, 2)
+    hi = np.full(n_out, -1)
+    np.minimum.at(lo, result.group, src)
+    np.maximum.at(hi, result.group, src)
+    assert np.count_nonzero(lo != hi) > 500

@@ -14,9 +14,15 @@ from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
 from meshwright.cli.register import register
-from meshwright.cloud.global_registration import register_global
-from meshwright.cloud.icp import icp
+from meshwright.cloud.global_registration import (
+    auto_voxel,
+    prepare_scan,
+    register_global,
+    working_length,
+)
+from meshwright.cloud.icp import check_alignment, icp, icp_coarse_to_fine
 from meshwright.cloud.multiscan import pairs_to_retry, register_scans
+from meshwright.cloud.spacing import point_spacing
 from meshwright.core.errors import TooFewPointsError, ValidationError
 from meshwright.core.pointcloud import PointCloud
 from meshwright.core.transform import RigidTransform
@@ -256,7 +262,10 @@ def test_register_cli_writes_poses_merged_and_report(bunny, tmp_path: Path) -> N
     out = tmp_path / "out"
     res = CliRunner().invoke(app, ["register", *paths, "--out", str(out), "--no-render"])
     assert res.exit_code == 0, res.output
-    poses = json.loads((out / "poses.json").read_text())
+    doc = json.loads((out / "poses.json").read_text())
+    assert doc["direction"] == "scan -> reference (p_ref = T @ p_scan)"
+    assert doc["reference"] == NAMES[0] and doc["unit"] is None
+    poses = doc["poses"]
     assert list(poses) == [NAMES[0], NAMES[1], NAMES[5]]
     assert np.allclose(poses[NAMES[0]], np.eye(4))
     truth = gt[NAMES[0]].inverse() @ gt[NAMES[5]]
@@ -264,6 +273,7 @@ def test_register_cli_writes_poses_merged_and_report(bunny, tmp_path: Path) -> N
     assert angle < 0.5 and shift < 1e-3
     merged = load(out / "merged.ply")
     assert len(merged) == sum(len(load(p)) for p in paths)
+    assert np.array_equal(np.bincount(merged.attributes["scan"]), [len(load(p)) for p in paths])
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["register"]["ok"] is True
     assert "bun045.ply->bun000.ply" in metrics["register"]["pairs"]
@@ -291,3 +301,147 @@ def test_pairs_to_retry_skips_failed_pairs_between_well_connected_scans() -> Non
     retry = pairs_to_retry(7, results)  # type: ignore[arg-type]
     assert retry == [(0, 3), (1, 4), (0, 4), (1, 3)]
     assert pairs_to_retry(7, results, min_edges=1) == [(1, 4), (0, 4)]  # type: ignore[arg-type]
+
+
+# PCL's ICP test expects this bun0 -> bun4 matrix (point-to-point, 5 cm, 50 iterations)
+R_PCL = np.array([[0.8806, 0.0365, -0.4724], [-0.0235, 0.9992, 0.0333], [0.4732, -0.0182, 0.8808]])
+T_PCL = np.array([0.0345, -0.0015, 0.0412])
+
+
+def _pcl_reference() -> RigidTransform:
+    """PCL's printed matrix projected onto the nearest rotation (it has 4 decimals)."""
+    U, _, Vt = np.linalg.svd(R_PCL)
+    return RigidTransform(U @ Vt, T_PCL)
+
+
+@pytest.fixture(scope="module")
+def pcl_pair(data_dir: Path) -> tuple[PointCloud, PointCloud, RigidTransform]:
+    """PCL's bun0/bun4 (397 / 361 points, thinned bun000 / bun045) without their normals, and
+    the true bun0 -> bun4 motion from bun.conf."""
+    folder = data_dir / "scans" / "pcl"
+    a = load(folder / "bun0.pcd").replace(normals=None, attributes={})
+    b = load(folder / "bun4.pcd").replace(normals=None, attributes={})
+    gt = _bunny_gt(data_dir / "scans" / "stanford_bunny")
+    return a, b, gt["bun045.ply"].inverse() @ gt["bun000.ply"]
+
+
+def test_pcl_reference_matrix_is_biased_against_bun_conf(pcl_pair) -> None:
+    _, _, truth = pcl_pair
+    angle, shift = _err(truth, _pcl_reference())
+    # PCL's expected result is a point-to-point ICP from the identity with a 5 cm capture
+    # radius; on a partial overlap that is biased: 6.5 deg / 3.9 mm from the true pose
+    assert 6.0 < angle < 7.0 and 3e-3 < shift < 5e-3, (angle, shift)
+
+
+def test_sparse_scans_scale_radii_to_their_spacing(pcl_pair, bunny) -> None:
+    a, b, _ = pcl_pair
+    v = auto_voxel([a, b])
+    assert v < point_spacing(a.points)  # the 4.2 mm voxel does not thin a 6 mm scan
+    prepared = prepare_scan(a, voxel=v, fine_voxel=v / 3)
+    assert prepared.length == pytest.approx(1.25 * point_spacing(prepared.coarse.points))
+    assert prepared.fine_length == pytest.approx(1.25 * point_spacing(prepared.fine.points))
+    # a dense scan keeps its voxel at both levels
+    dense = _down(bunny[0][0], 0.001)
+    vd = auto_voxel([dense])
+    p = prepare_scan(dense, voxel=vd, fine_voxel=vd / 3)
+    assert p.length == vd and p.fine_length == vd / 3
+    assert working_length(dense.points, 0.01) == 0.01
+
+
+@pytest.mark.slow
+def test_register_scans_places_pcl_pair(pcl_pair) -> None:
+    a, b, truth = pcl_pair
+    r = register_scans([a, b])
+    assert r.ok and r.placed.all(), r.reasons
+    got = r.poses[1].inverse()  # poses map bun4 into bun0's frame
+    angle, shift = _err(truth, got)
+    pcl_gap = np.abs(got.R - R_PCL).max()
+    print(
+        f"PCL pair: {angle:.3f} deg, {shift * 1e3:.3f} mm from bun.conf; |R - R_PCL| {pcl_gap:.4f}"
+    )
+    assert angle < 0.5 and shift < 1e-3, (angle, shift)
+    # closer to the truth than PCL's own reference
+    assert angle < _err(truth, _pcl_reference())[0] / 10
+
+
+def test_icp_coarse_to_fine_beats_one_wide_radius(pcl_pair) -> None:
+    a, b, truth = pcl_pair
+    s = max(point_spacing(a.points), point_spacing(b.points))
+    one = icp(a, b, max_distance=5 * s)
+    staged, radii = icp_coarse_to_fine(a, b, max_distance=5 * s, stages=3, min_distance=1.5 * s)
+    assert radii == pytest.approx([5 * s, 2.5 * s, 1.5 * s])
+    e_one, e_staged = _err(truth, one.transform), _err(truth, staged.transform)
+    assert e_staged[0] < 0.75 and e_staged[1] < 1e-3, e_staged
+    assert e_staged[0] < e_one[0] / 1.5, (e_one, e_staged)
+    assert staged.ok and staged.check is not None
+
+
+def test_normal_check_follows_the_normals_noise() -> None:
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-1, 1, (3000, 2))
+    pts = np.c_[xy, 0.3 * xy[:, 0] ** 2 + 0.2 * xy[:, 1] ** 2]
+    true_n = np.c_[-0.6 * xy[:, 0], -0.4 * xy[:, 1], np.ones(3000)]
+    true_n /= np.linalg.norm(true_n, axis=1, keepdims=True)
+
+    def noisy(sigma: float) -> np.ndarray:
+        n = true_n + rng.normal(0, sigma, true_n.shape)
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+    normals = noisy(0.3)
+    src = PointCloud(pts[:1500], normals=normals[:1500])
+    tgt = PointCloud(pts[1500:], normals=normals[1500:])
+    chk = check_alignment(src, tgt, RigidTransform.identity(), max_distance=0.1)
+    # noisy normals: below the clean-data bar of 60 %, but neighbours within one scan agree
+    # no better, so the bar follows them down and the true alignment passes
+    assert chk.normal_agreement < 0.6 and chk.normal_consistency < 0.75
+    assert chk.normal_required == pytest.approx(max(0.75 * chk.normal_consistency, 0.4))
+    assert chk.ok, chk.reasons
+    # normals that are pure noise: the bar stops at 40 % and the check fails
+    rand = rng.normal(size=(3000, 3))
+    rand /= np.linalg.norm(rand, axis=1, keepdims=True)
+    bad = check_alignment(
+        src.replace(normals=rand[:1500]),
+        tgt.replace(normals=rand[1500:]),
+        RigidTransform.identity(),
+        max_distance=0.1,
+    )
+    assert bad.normal_required == 0.4 and not bad.ok
+    assert any("lowered from 60%" in r for r in bad.reasons), bad.reasons
+    # clean normals keep the 60 % bar
+    clean = check_alignment(
+        src.replace(normals=true_n[:1500]),
+        tgt.replace(normals=true_n[1500:]),
+        RigidTransform.identity(),
+        max_distance=0.1,
+    )
+    assert clean.normal_required == 0.6 and clean.ok
+
+
+def test_a_voxel_leaving_too_few_points_is_a_clear_error(pcl_pair) -> None:
+    a, b, _ = pcl_pair
+    with pytest.raises(ValidationError, match=r"`voxel` 0.059 leaves 17 of 361 points of scan 1"):
+        register_scans([a, b], voxel=0.059)
+    with pytest.raises(ValidationError, match=r"leaves .* use a smaller voxel"):
+        prepare_scan(b, voxel=0.5, fine_voxel=0.1)
+    with pytest.raises(ValidationError, match="leaves"):
+        register_global(a, b, voxel=1.0)
+    with pytest.raises(TooFewPointsError, match="at least 20"):
+        prepare_scan(a.select(np.arange(15)), voxel=0.004, fine_voxel=0.001)
+
+
+@pytest.mark.slow
+def test_unplaced_first_scan_puts_poses_in_the_reference_frame(bunny) -> None:
+    clouds, gt = bunny
+    a, b = _down(clouds[0], 0.002), _down(clouds[1], 0.002)
+    rng = np.random.default_rng(3)
+    plane = PointCloud(np.c_[rng.uniform(0, 0.15, (3000, 2)), rng.normal(0, 1e-4, 3000)])
+    r = register_scans([plane, a, b], voxel=0.004)
+    assert r.placed.tolist() == [False, True, True] and not r.ok
+    assert r.frame in (1, 2) and r.frame == r.reference
+    assert r.poses[r.frame] == RigidTransform.identity()
+    other = 3 - r.frame
+    names = {1: NAMES[0], 2: NAMES[1]}
+    truth = gt[names[r.frame]].inverse() @ gt[names[other]]
+    angle, shift = _err(truth, r.poses[other])
+    assert angle < 0.5 and shift < 1e-3, (angle, shift)
+    assert any("frame of scan" in reason for reason in r.reasons)

@@ -5,6 +5,14 @@ feature_matching``, seeded with ``o3d.utility.random.seed`` so runs repeat). Wri
 consistency check, which registers the pair a second time in the reverse direction and
 requires the two estimates to agree (a wrong RANSAC solution rarely repeats), on top of the
 checks of :func:`meshwright.cloud.icp.check_alignment`.
+
+Sparse scans: every radius (normals 2, FPFH 5, RANSAC and ICP capture 1.5) is a multiple of
+a working length, the voxel or, where a scan is sparser than its voxel (a voxel below the
+point spacing does not thin it), 1.25 point spacings. With radii in voxels alone, PCL's
+397-point bunny scans (6 mm spacing, 4.2 mm voxel) got normals from about six neighbours,
+too noisy for the normal check (57 % agreement for the true pose); with radii scaled to the
+spacing they agree to 94 %. Dense scans are unchanged (a voxel grid leaves about 0.65
+voxels between points, below the 1 / 1.25 = 0.8 where the spacing takes over).
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from meshwright.cloud.icp import (
     icp,
     quiet_open3d,
 )
+from meshwright.cloud.spacing import extent, point_spacing
 from meshwright.core.errors import TooFewPointsError, ValidationError
 from meshwright.core.pointcloud import PointCloud
 from meshwright.core.transform import RigidTransform
@@ -32,6 +41,20 @@ GlobalMethod = Literal["ransac", "fgr", "auto"]
 # below 1e-5 move the bunny poses by less than 0.001 deg.
 FINE_TOLERANCE = 1e-5
 FINE_ITERATIONS = 30
+# a scan sparser than its voxel works at this many point spacings (see the module docstring)
+SPARSE_FACTOR = 1.25
+# fewest points the coarse (feature) level may keep: FPFH + RANSAC need a few dozen
+MIN_COARSE_POINTS = 20
+
+
+def working_length(points: np.ndarray, voxel: float) -> float:
+    """The length radii are scaled by: ``max(voxel, 1.25 x point spacing)`` (unit u).
+
+    Args:
+        points: (n, 3) float64 points after down-sampling at ``voxel``, unit u.
+        voxel: the down-sampling voxel, unit u.
+    """
+    return max(float(voxel), SPARSE_FACTOR * point_spacing(points))
 
 
 def auto_voxel(clouds: list[PointCloud], *, divisions: float = 15.0) -> float:
@@ -58,19 +81,28 @@ def auto_voxel(clouds: list[PointCloud], *, divisions: float = 15.0) -> float:
 
 
 def downsample_with_features(cloud: PointCloud, voxel: float) -> tuple[PointCloud, Any]:
-    """Voxel down-sample (Open3D), estimate normals (radius 2 voxels) and FPFH (5 voxels).
+    """Voxel down-sample (Open3D), estimate normals (radius 2 working lengths) and FPFH (5).
+
+    The working length is :func:`working_length`: the voxel, or 1.25 point spacings where
+    the scan is sparser than the voxel.
 
     Returns:
         ``(PointCloud with normals, open3d Feature)``.
     """
+    coarse, features, _ = _coarse_level(cloud, voxel)
+    return coarse, features
+
+
+def _coarse_level(cloud: PointCloud, voxel: float) -> tuple[PointCloud, Any, float]:
     import open3d as o3d
 
     pc = cloud.to_open3d().voxel_down_sample(voxel)
-    pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.0 * voxel, max_nn=30))
+    length = working_length(np.asarray(pc.points), voxel)
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.0 * length, max_nn=30))
     fpfh = o3d.pipelines.registration.compute_fpfh_feature(
-        pc, o3d.geometry.KDTreeSearchParamHybrid(radius=5.0 * voxel, max_nn=100)
+        pc, o3d.geometry.KDTreeSearchParamHybrid(radius=5.0 * length, max_nn=100)
     )
-    return PointCloud.from_open3d(pc, unit=cloud.unit), fpfh
+    return PointCloud.from_open3d(pc, unit=cloud.unit), fpfh, length
 
 
 def ransac_fpfh(
@@ -86,13 +118,14 @@ def ransac_fpfh(
 
     Args:
         source, target: (n, 3) float64 clouds, unit u.
-        voxel: down-sampling voxel, unit u; the RANSAC inlier distance is 1.5 voxels.
+        voxel: down-sampling voxel, unit u; the RANSAC inlier distance is 1.5 working
+            lengths (:func:`working_length`).
         seed: random seed (Open3D's global generator is seeded with it).
         max_iterations, confidence: RANSAC stopping rule.
     """
-    s, fs = downsample_with_features(source, voxel)
-    t, ft = downsample_with_features(target, voxel)
-    return _ransac(s, fs, t, ft, voxel, seed, max_iterations, confidence)
+    s, fs, ls = _coarse_level(source, voxel)
+    t, ft, lt = _coarse_level(target, voxel)
+    return _ransac(s, fs, t, ft, max(ls, lt), seed, max_iterations, confidence)
 
 
 def _ransac(
@@ -144,6 +177,9 @@ class PreparedScan:
         features: Open3D FPFH features of ``coarse``.
         fine: cloud down-sampled at the refinement voxel, with normals.
         voxel, fine_voxel: the two voxel sizes, unit u.
+        length, fine_length: the working lengths of the two levels (:func:`working_length`:
+            the voxel, or 1.25 point spacings where the scan is sparser), unit u; the
+            capture radii are 1.5 of them.
     """
 
     coarse: PointCloud
@@ -151,15 +187,58 @@ class PreparedScan:
     fine: PointCloud
     voxel: float
     fine_voxel: float
+    length: float = 0.0
+    fine_length: float = 0.0
+
+
+def check_voxel(cloud: PointCloud, voxel: float, *, name: str = "the scan") -> int:
+    """Refuse a scan too small to register, or a ``voxel`` that leaves too few of its points.
+
+    Args:
+        cloud: the scan, (n, 3) float64, unit u.
+        voxel: the coarse (feature) voxel, unit u.
+        name: how messages name the scan (its file name in the CLI).
+
+    Returns:
+        the number of points the voxel keeps.
+
+    Raises:
+        TooFewPointsError: the scan has fewer than 20 points or all points identical.
+        ValidationError: fewer than 20 points remain after down-sampling at ``voxel``.
+    """
+    check_cloud(cloud, name, min_points=MIN_COARSE_POINTS)
+    kept = len(cloud.to_open3d().voxel_down_sample(float(voxel)).points)
+    if kept < MIN_COARSE_POINTS:
+        raise ValidationError(
+            f"`voxel` {voxel:.4g} leaves {kept} of {len(cloud):,} points of {name} "
+            f"(registration needs at least {MIN_COARSE_POINTS}); it spans "
+            f"{extent(cloud.points):.4g} with point spacing {point_spacing(cloud.points):.4g}: "
+            "use a smaller voxel"
+        )
+    return kept
 
 
 def prepare_scan(cloud: PointCloud, *, voxel: float, fine_voxel: float) -> PreparedScan:
-    """Down-sample ``cloud`` at ``voxel`` (with FPFH) and at ``fine_voxel`` (unit u)."""
-    coarse, features = downsample_with_features(cloud, voxel)
+    """Down-sample ``cloud`` at ``voxel`` (with FPFH) and at ``fine_voxel`` (unit u).
+
+    Raises:
+        ValidationError: a voxel that is not a finite length > 0, or a ``voxel`` so coarse
+            that fewer than 20 points remain (a clear error instead of a failure deep in
+            Open3D's feature matching; see :func:`check_voxel`).
+        TooFewPointsError: a scan of fewer than 20 points.
+    """
+    for name, size in (("voxel", voxel), ("fine_voxel", fine_voxel)):
+        if not (np.isfinite(size) and size > 0):
+            raise ValidationError(f"`{name}` must be a finite length > 0, got {size!r}")
+    check_voxel(cloud, voxel)
+    coarse, features, length = _coarse_level(cloud, voxel)
     fine = PointCloud.from_open3d(cloud.to_open3d().voxel_down_sample(fine_voxel), unit=cloud.unit)
     if len(fine) >= 20:
         fine = _with_normals(fine, knn=20)
-    return PreparedScan(coarse, features, fine, float(voxel), float(fine_voxel))
+    fine_length = working_length(fine.points, fine_voxel)
+    return PreparedScan(
+        coarse, features, fine, float(voxel), float(fine_voxel), length, fine_length
+    )
 
 
 def _transform_gap(a: RigidTransform, b: RigidTransform) -> tuple[float, float]:
@@ -235,7 +314,7 @@ def register_prepared(
     the coarse level (RANSAC + ICP at ``voxel``): that is enough to see whether the solution
     repeats, at a third of the cost of a second full registration.
     """
-    v = source.voxel
+    v = max(source.length, target.length)
     if method not in ("ransac", "fgr", "auto"):
         raise ValidationError(f"`method` must be 'ransac', 'fgr' or 'auto', got {method!r}")
     forward = _one_way(source, target, seed, method)
@@ -277,8 +356,9 @@ def _one_way(
     *,
     fine: bool = True,
 ) -> RegistrationResult:
+    length = max(source.length, target.length)
     if method in ("fgr", "auto"):
-        coarse = _fgr(source.coarse, source.features, target.coarse, target.features, source.voxel)
+        coarse = _fgr(source.coarse, source.features, target.coarse, target.features, length)
         result = _refine(source, target, coarse, fine=fine)
         if result.ok or method == "fgr":
             return result
@@ -287,7 +367,7 @@ def _one_way(
         source.features,
         target.coarse,
         target.features,
-        source.voxel,
+        length,
         seed,
     )
     return _refine(source, target, coarse, fine=fine)
@@ -296,20 +376,19 @@ def _one_way(
 def _refine(
     source: PreparedScan, target: PreparedScan, coarse: RigidTransform, *, fine: bool = True
 ) -> RegistrationResult:
+    capture = 1.5 * max(source.length, target.length)
     mid = icp(
         source.coarse,
         target.coarse,
-        max_distance=1.5 * source.voxel,
+        max_distance=capture,
         init=coarse,
         check=False,
         information=False,
     )
-    rough = check_alignment(
-        source.coarse, target.coarse, mid.transform, max_distance=1.5 * source.voxel
-    )
+    rough = check_alignment(source.coarse, target.coarse, mid.transform, max_distance=capture)
     if not rough.ok or not fine:  # no use refining a pair that already fails coarsely
         return _with_check(mid, rough)
-    d = 1.5 * source.fine_voxel
+    d = 1.5 * max(source.fine_length, target.fine_length)
     result = icp(
         source.fine,
         target.fine,

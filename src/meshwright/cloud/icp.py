@@ -12,7 +12,11 @@ not trust fitness / RMSE alone. It measures, for an alignment ``source -> target
 - the residual distribution: point-to-plane residuals of the correspondences against
   ``max_distance`` (a true alignment leaves residuals at the noise level; a wrong one that
   happens to touch leaves residuals spread over the whole capture radius);
-- normal agreement: the fraction of correspondences whose normals agree within 30 degrees.
+- normal agreement: the fraction of correspondences whose normals agree within 30 degrees,
+  against a bar that accounts for the normals' own noise: on sparse or noisy scans even
+  neighbouring points of one scan disagree, so the bar is the lower of 60 % and three
+  quarters of the agreement between nearest neighbours within each scan (measured on the
+  corresponding points), and never below 40 % (random directions agree 13 % of the time).
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ Backend = Literal["legacy", "tensor"]
 
 MIN_POINTS = 10
 NORMAL_ANGLE_DEG = 30.0
+# the normal-agreement bar follows the normals' own consistency (see the module docstring)
+NORMAL_BAR_SHARE = 0.75
+NORMAL_BAR_FLOOR = 0.4
 
 
 @dataclass(frozen=True)
@@ -49,6 +56,10 @@ class AlignmentCheck:
         normal_agreement: fraction (0..1) of correspondences whose normals agree within 30 deg.
         ok: whether every check passed.
         reasons: one line per failed check (empty when ok).
+        normal_consistency: fraction (0..1) of the corresponding points whose normal agrees
+            within 30 deg with that of their nearest neighbour in the same scan (the lower of
+            the two scans): how noisy the normals are.
+        normal_required: the agreement bar applied (0..1).
     """
 
     overlap_source: float
@@ -58,6 +69,8 @@ class AlignmentCheck:
     normal_agreement: float
     ok: bool
     reasons: tuple[str, ...] = ()
+    normal_consistency: float = float("nan")
+    normal_required: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -248,6 +261,67 @@ def icp(
     return _with_check(result, chk)
 
 
+def capture_schedule(max_distance: float, stages: int, min_distance: float) -> list[float]:
+    """Capture radii of a coarse-to-fine ICP: ``max_distance`` halved ``stages - 1`` times,
+    never below ``min_distance`` (repeats dropped). Unit u in, unit u out."""
+    if stages < 1:
+        raise ValidationError(f"`stages` must be >= 1, got {stages}")
+    radii = [float(max_distance)]
+    for _ in range(stages - 1):
+        nxt = max(radii[-1] / 2.0, float(min_distance))
+        if nxt >= radii[-1]:
+            break
+        radii.append(nxt)
+    return radii
+
+
+def icp_coarse_to_fine(
+    source: PointCloud,
+    target: PointCloud,
+    *,
+    max_distance: float,
+    stages: int = 3,
+    min_distance: float = 0.0,
+    init: RigidTransform | None = None,
+    **options: Any,
+) -> tuple[RegistrationResult, list[float]]:
+    """ICP at shrinking capture radii (:func:`capture_schedule`), each from the last result.
+
+    A wide radius pulls in a far initial guess but biases the pose where the scans overlap
+    partly (points outside the overlap find wrong partners); a narrow one is unbiased but
+    captures only a close guess. Halving the radius combines both: on PCL's bun0/bun4 pair
+    from the identity (28 deg apart), point-to-plane at 5 spacings ends 1.15 deg from the
+    pose of bun.conf; 5, 2.5 and 1.5 spacings end 0.50 deg from it.
+
+    Args:
+        source, target, init: as for :func:`icp`.
+        max_distance: first capture radius, unit u.
+        stages: number of radii (1: plain ICP).
+        min_distance: smallest radius, unit u (e.g. 1.5 point spacings).
+        options: further :func:`icp` options; the checks run at the last radius only.
+
+    Returns:
+        (result of the last stage with its checks, the radii used).
+    """
+    radii = capture_schedule(max_distance, stages, min_distance)
+    check = bool(options.pop("check", True))
+    start = init
+    result: RegistrationResult | None = None
+    for k, radius in enumerate(radii):
+        last = k == len(radii) - 1
+        result = icp(
+            source,
+            target,
+            max_distance=radius,
+            init=start,
+            check=check and last,
+            **{**options, "information": bool(options.get("information", True)) and last},
+        )
+        start = result.transform
+    assert result is not None
+    return result, radii
+
+
 _Outcome = tuple[np.ndarray, float, float, int, int | None, bool | None]
 
 
@@ -362,7 +436,9 @@ def check_alignment(
         max_distance: correspondence radius, unit u.
         min_overlap: least overlap fraction required on both sides (0..1).
         max_residual_ratio: largest allowed median point-to-plane residual / max_distance.
-        min_normal_agreement: least fraction of correspondences with normals within 30 deg.
+        min_normal_agreement: least fraction of correspondences with normals within 30 deg
+            where the normals are clean; lowered to 3/4 of the normals' own consistency
+            between neighbours (never below 0.4) where they are noisy.
         normal_knn: neighbours for normal estimation (count).
 
     Returns:
@@ -371,12 +447,16 @@ def check_alignment(
     src = _with_normals(source, knn=normal_knn).transformed(transform)
     tgt = _with_normals(target, knn=normal_knn)
     assert src.normals is not None and tgt.normals is not None
-    d_st, i_st = cKDTree(tgt.points).query(src.points, distance_upper_bound=max_distance)
-    d_ts, _ = cKDTree(src.points).query(tgt.points, distance_upper_bound=max_distance)
+    tree_t, tree_s = cKDTree(tgt.points), cKDTree(src.points)
+    d_st, i_st = tree_t.query(src.points, distance_upper_bound=max_distance)
+    d_ts, _ = tree_s.query(tgt.points, distance_upper_bound=max_distance)
     hit = np.isfinite(d_st)
     overlap_s = float(hit.mean())
     overlap_t = float(np.isfinite(d_ts).mean())
     reasons: list[str] = []
+    cos_bar = np.cos(np.radians(NORMAL_ANGLE_DEG))
+    consistency = float("nan")
+    required = float(min_normal_agreement)
     if hit.sum() < MIN_POINTS:
         residual_median = float("nan")
         ratio = float("nan")
@@ -389,7 +469,14 @@ def check_alignment(
         residual_median = float(np.median(plane))
         ratio = residual_median / max_distance
         cosang = np.abs(np.einsum("ij,ij->i", src.normals[hit], tgt.normals[j]))
-        agreement = float(np.mean(cosang >= np.cos(np.radians(NORMAL_ANGLE_DEG))))
+        agreement = float(np.mean(cosang >= cos_bar))
+        consistency = min(
+            _neighbour_consistency(src, tree_s, np.flatnonzero(hit), cos_bar),
+            _neighbour_consistency(tgt, tree_t, np.unique(j), cos_bar),
+        )
+        required = max(
+            min(required, NORMAL_BAR_SHARE * consistency), min(required, NORMAL_BAR_FLOOR)
+        )
     if min(overlap_s, overlap_t) < min_overlap:
         reasons.append(
             f"overlap {overlap_s:.1%} (source) / {overlap_t:.1%} (target) is below "
@@ -400,10 +487,16 @@ def check_alignment(
             f"median residual {residual_median:.4g} is {ratio:.2f} of the capture radius "
             f"(a true alignment stays below {max_residual_ratio:.2f}): surfaces only touch"
         )
-    if agreement < min_normal_agreement:
+    if agreement < required:
+        noisy = (
+            f", lowered from {min_normal_agreement:.0%} because neighbouring normals within "
+            f"one scan agree only {consistency:.0%}"
+            if required < min_normal_agreement
+            else ""
+        )
         reasons.append(
             f"only {agreement:.0%} of correspondences have normals within "
-            f"{NORMAL_ANGLE_DEG:.0f} deg (need {min_normal_agreement:.0%})"
+            f"{NORMAL_ANGLE_DEG:.0f} deg (need {required:.0%}{noisy})"
         )
     return AlignmentCheck(
         overlap_source=overlap_s,
@@ -413,4 +506,20 @@ def check_alignment(
         normal_agreement=agreement,
         ok=not reasons,
         reasons=tuple(reasons),
+        normal_consistency=consistency,
+        normal_required=required,
     )
+
+
+def _neighbour_consistency(
+    cloud: PointCloud, tree: cKDTree, index: np.ndarray, cos_bar: float
+) -> float:
+    """Fraction of the points ``index`` whose normal agrees within the angle bar with that of
+    their nearest (distinct) neighbour in ``cloud``: the normals' own noise level."""
+    assert cloud.normals is not None
+    if len(cloud) < 2 or len(index) == 0:
+        return 1.0
+    _, nn = tree.query(cloud.points[index], k=2)
+    other = np.where(nn[:, 0] == index, nn[:, 1], nn[:, 0])
+    cos = np.abs(np.einsum("ij,ij->i", cloud.normals[index], cloud.normals[other]))
+    return float(np.mean(cos >= cos_bar))

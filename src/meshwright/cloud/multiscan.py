@@ -6,7 +6,8 @@ checks pass, picks the most connected scan as the reference, builds initial pose
 maximum-overlap spanning tree, and optimises an Open3D ``PoseGraph`` (Levenberg-Marquardt,
 with the ICP information matrices; edges Open3D finds inconsistent are pruned). The graph is
 then refined once more: each kept pair is re-run by ICP from the optimised relative pose and
-the graph re-optimised. Poses are finally expressed in the frame of scan 0.
+the graph re-optimised. Poses are finally expressed in the frame of scan 0 (or, when scan 0
+could not be placed, in the frame of the reference scan: ``MultiScanResult.frame`` says which).
 
 Written here (no library does it): pair selection, reference choice, spanning-tree
 initialisation, the cycle-consistency check of kept edges after optimisation, and the report.
@@ -22,6 +23,7 @@ import numpy as np
 from meshwright.cloud.global_registration import (
     GlobalMethod,
     auto_voxel,
+    check_voxel,
     prepare_scan,
     register_prepared,
 )
@@ -54,17 +56,20 @@ class PairReport:
 
 @dataclass(frozen=True)
 class MultiScanResult:
-    """Poses of N scans in the frame of scan 0.
+    """Poses of N scans in the frame of scan ``frame`` (scan 0 whenever it was placed).
 
     Attributes:
-        poses: N rigid motions, each taking scan i's points into scan 0's frame
-            (identity for scans that could not be placed; see ``placed``).
-        placed: (N,) bool: scan i is connected to scan 0 through trusted pairs.
+        poses: N rigid motions, each taking scan i's points into scan ``frame``'s frame,
+            ``p_frame = T @ p_scan`` (identity for scans that could not be placed; see
+            ``placed``).
+        placed: (N,) bool: scan i is connected to the reference through trusted pairs.
         reference: index of the scan chosen as reference (the most connected).
         pairs: every candidate pair with its registration and checks.
         voxel: coarse voxel used, cloud unit.
         ok: every scan placed and every used edge consistent.
         reasons: what went wrong, one line each.
+        frame: index of the scan whose frame the poses are in: 0, or the reference when
+            scan 0 could not be placed.
     """
 
     poses: tuple[RigidTransform, ...]
@@ -74,6 +79,7 @@ class MultiScanResult:
     voxel: float
     ok: bool
     reasons: tuple[str, ...]
+    frame: int = 0
 
 
 def _gap(T_st: RigidTransform, P_s: RigidTransform, P_t: RigidTransform) -> tuple[float, float]:
@@ -218,7 +224,8 @@ def register_scans(
             more than this (degrees) or by more than one voxel is reported as inconsistent.
 
     Returns:
-        a :class:`MultiScanResult`: poses into scan 0's frame, per-pair overlap and checks.
+        a :class:`MultiScanResult`: poses into scan 0's frame (the reference's where scan 0
+        could not be placed), per-pair overlap and checks.
 
     Raises:
         ValidationError: fewer than two clouds or bad pair indices.
@@ -241,7 +248,16 @@ def register_scans(
 
     if method not in ("ransac", "fgr", "auto"):
         raise ValidationError(f"`method` must be 'ransac', 'fgr' or 'auto', got {method!r}")
-    prepared = [prepare_scan(c, voxel=v, fine_voxel=fine) for c in scans]
+    for i, c in enumerate(scans):
+        check_voxel(c, v, name=f"scan {i}")
+    prepared = [
+        prepare_scan(c, voxel=v, fine_voxel=fine)
+        for c in track(scans, "down-sampling scans, features")
+    ]
+    # radii of the pose graph and of the second ICP round: the scans' working lengths (the
+    # voxels, or 1.25 point spacings where a scan is sparser than its voxel)
+    coarse_len = max(p.length for p in prepared)
+    fine = max(p.fine_length for p in prepared)
     results: dict[tuple[int, int], RegistrationResult] = {}
     first = "fgr" if method == "auto" else method
     for i, j in track(cand, "registering pairs"):
@@ -284,11 +300,15 @@ def register_scans(
 
     reasons: list[str] = []
     placed = np.array([k in poses for k in range(n)])
+    frame = 0 if placed[0] else reference
     if not placed[0]:
-        reasons.append("scan 0 is not connected to the reference by any trusted pair")
-    base = poses[0].inverse() if placed[0] else RigidTransform.identity()
+        reasons.append(
+            f"scan 0 is not connected to the reference by any trusted pair: poses are in the "
+            f"frame of scan {reference}"
+        )
+    base = poses[frame].inverse()
     final = tuple(
-        (base @ poses[k]) if placed[k] and placed[0] else RigidTransform.identity()
+        (base @ poses[k]) if placed[k] and k != frame else RigidTransform.identity()
         for k in range(n)
     )
     for k in np.flatnonzero(~placed):
@@ -301,7 +321,7 @@ def register_scans(
             gd, gs = _gap(r.transform, final[s], final[t])
         else:
             gd, gs = float("nan"), float("nan")
-        if used and (gd > max_gap_deg or gs > v):
+        if used and (gd > max_gap_deg or gs > coarse_len):
             reasons.append(
                 f"pair {s}->{t}: optimised poses disagree with the pair by {gd:.2f} deg, "
                 f"{gs:.4g} (cycle inconsistency)"
@@ -319,4 +339,5 @@ def register_scans(
         voxel=v,
         ok=not reasons,
         reasons=tuple(reasons),
+        frame=frame,
     )

@@ -2,8 +2,10 @@
 
 - :func:`explode`: seed 000 splits a cloud into the parts that are separated by gaps larger
   than a distance and drops parts below a minimum size. Here: connected components of the graph
-  joining points at most ``distance`` apart (scipy cKDTree pairs + csgraph), i.e. single-linkage
-  clustering as in PCL's Euclidean cluster extraction.
+  joining points at most ``distance`` apart, i.e. single-linkage clustering as in PCL's
+  Euclidean cluster extraction, by union-find over a uniform grid whose cells (diagonal =
+  ``distance``) are cliques (:mod:`meshwright.cloud._grid`, numba). Memory is O(n) whatever
+  the distance; the KD-tree pair list it replaces grew with the square of the distance.
 - :func:`segment_plane_ransac`: hand-written, vectorised RANSAC (batches of hypotheses scored
   at once) with a seeded generator, so results are reproducible, followed by a least-squares
   refit on the inliers (Open3D's ``segment_plane`` neither takes a seed nor refits).
@@ -15,10 +17,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse import csgraph
-from scipy.spatial import cKDTree
 
+from meshwright.cloud import _grid
 from meshwright.core.checks import check_positive
 from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
 from meshwright.core.pointcloud import PointCloud
@@ -46,7 +46,9 @@ def explode(cloud: PointCloud, distance: float, *, min_size: int = 1) -> np.ndar
         part.
 
     Raises:
-        ValidationError: bad ``distance`` or ``min_size``.
+        ValidationError: bad ``distance`` or ``min_size``, or a distance below the resolution
+            of the coordinates.
+        ResourceError: the cloud is too large for the memory budget.
 
     Example:
         >>> pts = np.array([[0, 0, 0], [0.1, 0, 0], [5, 0, 0]], float)
@@ -58,9 +60,18 @@ def explode(cloud: PointCloud, distance: float, *, min_size: int = 1) -> np.ndar
     n = len(cloud)
     if n == 0:
         return np.zeros(0, np.int64)
-    pairs = cKDTree(cloud.points).query_pairs(d, output_type="ndarray")
-    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    n_comp, comp = csgraph.connected_components(graph, directed=False)
+    from meshwright.core.resources import check_memory
+
+    check_memory(
+        _grid.BYTES_PER_POINT * n,
+        option=f"clustering {n:,} points",
+        what="the distance-cluster grid",
+        advice="crop or down-sample the cloud first",
+    )
+    roots = _grid.components(np.ascontiguousarray(cloud.points), d)
+    _, comp = np.unique(roots, return_inverse=True)
+    comp = comp.ravel().astype(np.int64)
+    n_comp = int(comp.max()) + 1
     size = np.bincount(comp, minlength=n_comp)
     first = np.full(n_comp, n, np.int64)
     np.minimum.at(first, comp, np.arange(n))

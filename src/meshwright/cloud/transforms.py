@@ -11,6 +11,9 @@
 - ``rigid_from_*`` build a :class:`RigidTransform` from axis-angle, Euler angles, a quaternion
   or a 4x4 matrix (thin wrappers over the core constructors, which use scipy's Rotation), and
   :func:`transform` applies one (or a 4x4 matrix) to a cloud.
+- :func:`motion_from_matrix` checks a 4x4 matrix read from a file (last row ``0 0 0 1``,
+  linear part a rotation times a positive scale, within the rounding of printed matrices) and
+  returns the rigid motion or similarity it holds, with messages that say what is wrong.
 """
 
 from __future__ import annotations
@@ -172,6 +175,63 @@ def rigid_from_quaternion(quat_xyzw: Any, t: Any = (0.0, 0.0, 0.0)) -> RigidTran
 def rigid_from_matrix(matrix: Any) -> RigidTransform:
     """(4, 4) homogeneous matrix ``[[R, t], [0, 0, 0, 1]]`` with ``R`` a proper rotation."""
     return RigidTransform.from_matrix(matrix)
+
+
+MATRIX_TOL = 1e-3  # printed matrices (4 decimals) are orthonormal to about 1e-4
+
+
+def motion_from_matrix(
+    matrix: Any, *, tol: float = MATRIX_TOL, what: str = "the matrix"
+) -> RigidTransform | SimilarityTransform:
+    """The rigid motion or similarity held by a (4, 4) matrix ``[[s R, t], [0, 0, 0, 1]]``.
+
+    The linear part is accepted when its three singular values agree within ``tol``
+    (relative) and its determinant is positive; it is then projected onto the nearest
+    scaled rotation (SVD), which removes the rounding of printed matrices.
+
+    Args:
+        matrix: (4, 4) array-like.
+        tol: relative tolerance on the singular values and on the last row.
+        what: how messages name the matrix (e.g. the file it came from).
+
+    Returns:
+        a :class:`RigidTransform` when the scale is 1 within ``tol``, else a
+        :class:`SimilarityTransform`.
+
+    Raises:
+        ValidationError: not (4, 4) finite numbers, a last row other than ``0 0 0 1``, a
+            reflection, a singular matrix, or a shear / anisotropic scale.
+    """
+    M = np.asarray(matrix, dtype=np.float64)
+    if M.shape != (4, 4) or not np.all(np.isfinite(M)):
+        raise ValidationError(f"{what} must be a 4x4 matrix of finite numbers")
+    if not np.allclose(M[3], [0.0, 0.0, 0.0, 1.0], atol=tol, rtol=0.0):
+        row = " ".join(f"{v:.6g}" for v in M[3])
+        raise ValidationError(
+            f"{what} has last row {row}; a rigid or similarity transform has 0 0 0 1 "
+            "(a projective matrix cannot move a point cloud)"
+        )
+    A = M[:3, :3]
+    U, sv, Vt = np.linalg.svd(A)
+    if sv[0] <= 0 or sv[-1] <= tol * sv[0]:
+        raise ValidationError(f"{what} is singular: its 3x3 part flattens space")
+    det = float(np.linalg.det(A))
+    if det < 0:
+        raise ValidationError(
+            f"{what} mirrors space (its 3x3 part has determinant {det:.4g} < 0): "
+            "a reflection is not a rigid motion"
+        )
+    scale = float(np.mean(sv))
+    if (sv[0] - sv[-1]) > tol * scale:
+        values = ", ".join(f"{v:.6g}" for v in sv)
+        raise ValidationError(
+            f"{what} is not a rigid motion or similarity: its 3x3 part stretches by "
+            f"{values} along its principal axes (a rotation times a scale stretches equally)"
+        )
+    R = U @ Vt
+    if abs(scale - 1.0) <= tol:
+        return RigidTransform(R, M[:3, 3])
+    return SimilarityTransform(scale, R, M[:3, 3])
 
 
 def transform(cloud: PointCloud, motion: RigidTransform | SimilarityTransform | Any) -> PointCloud:
