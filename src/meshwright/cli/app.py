@@ -349,6 +349,7 @@ def _register_subcommands() -> None:
         quality,
         register,
         stereo,
+        synth,
         triangulate,
     )
 
@@ -358,6 +359,7 @@ def _register_subcommands() -> None:
     app.add_typer(nurbs.app, name="nurbs")
     app.add_typer(stereo.app, name="stereo")
     app.add_typer(evaluate.app, name="evaluate")
+    app.add_typer(synth.app, name="synth")
     triangulate.register(app)
     register.register(app)
     quality.register(app)

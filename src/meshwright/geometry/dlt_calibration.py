@@ -202,16 +202,17 @@ def _setup(control: ControlPoints, obs: Observations, image_sizes: Any, iterate:
     if iterate:
         if len(names) < 2:
             raise TooFewPointsError(
-                "the 2.16 iteration recomputes the control points from all images and needs "
-                f"at least 2, got 1 ({names[0]!r}); pass iterate=False (CLI: --no-iterate)"
+                "the iterative DLT recomputes the control points by intersection from all "
+                f"images and needs at least 2, got 1 ({names[0]!r}); pass iterate=False (CLI: "
+                "--no-iterate)"
             )
         seen = np.bincount(ctrl_index[ctrl_index >= 0], minlength=len(control))
         single = [control.names[i] for i in np.flatnonzero(seen == 1)]
         if single:
             raise TooFewPointsError(
-                f"control points {single[:8]} are seen in only one image; the 2.16 iteration "
-                "needs each control point in at least 2 images (drop them, or pass "
-                "iterate=False; CLI: --no-iterate)"
+                f"control points {single[:8]} are seen in only one image; the iterative DLT "
+                "re-intersects each control point and needs it in at least 2 images (drop "
+                "them, or pass iterate=False; CLI: --no-iterate)"
             )
     return _Setup(names, sizes, sel, pts, ctrl_index)
 
