@@ -112,18 +112,40 @@ def test_material_with_map_options(tmp_path: Path) -> None:
     assert "'plain' has no map_Kd" in mesh.meta["warnings"][0]
 
 
-def test_several_textures_are_refused_unless_textures_are_skipped(tmp_path: Path) -> None:
-    for name in ("a", "b"):
-        (tmp_path / f"{name}.png").write_bytes(encode_png(np.zeros((2, 2, 3), np.uint8)))
-    (tmp_path / "mat.mtl").write_text("newmtl a\nmap_Kd a.png\nnewmtl b\nmap_Kd b.png\n")
-    (tmp_path / "t.obj").write_text(
-        "mtllib mat.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nusemtl a\nf 1/1 2/1 3/1\n"
-        "usemtl b\nf 3/1 2/1 1/1\n"
+def _nearest(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    h, w = texture.shape[:2]
+    x = np.clip(np.floor(uv[:, 0] * w).astype(int), 0, w - 1)
+    y = np.clip(np.floor((1.0 - uv[:, 1]) * h).astype(int), 0, h - 1)
+    return texture[y, x]
+
+
+def test_several_textures_are_merged_into_one_atlas(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    images = {"a": rng.integers(0, 256, (4, 6, 3)).astype(np.uint8),
+              "b": rng.integers(0, 256, (7, 3, 3)).astype(np.uint8)}  # fmt: skip
+    for name, image in images.items():
+        (tmp_path / f"{name}.png").write_bytes(encode_png(image))
+    (tmp_path / "mat.mtl").write_text(
+        "newmtl a\nmap_Kd a.png\nnewmtl b\nmap_Kd b.png\nnewmtl plain\nKd 1 0 0\n"
     )
-    with pytest.raises(FormatError, match=r"2 different texture images \(a\.png, b\.png\).*atlas"):
-        read_obj(tmp_path / "t.obj")
+    (tmp_path / "t.obj").write_text(
+        "mtllib mat.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0.1 0.1\nvt 0.9 0.2\nvt 0.3 0.8\n"
+        "usemtl a\nf 1/1 2/2 3/3\nusemtl b\nf 3/3 2/2 1/1\nusemtl plain\nf 1/1 3/3 2/2\n"
+    )
+    mesh = read_obj(tmp_path / "t.obj")
+    assert mesh.texture is not None and mesh.uvs.shape == (3, 3, 2)
+    assert "faces use 2 texture images: merged them into one" in " ".join(mesh.meta["warnings"])
+    table = np.array([[0.1, 0.1], [0.9, 0.2], [0.3, 0.8]])
+    weights = rng.dirichlet([1, 1, 1], size=100)
+    for face, (name, order) in enumerate([("a", [0, 1, 2]), ("b", [2, 1, 0])]):
+        original = weights @ table[order]
+        merged = weights @ mesh.uvs[face]
+        np.testing.assert_array_equal(
+            _nearest(mesh.texture, merged), _nearest(images[name], original)
+        )
+    assert np.all(_nearest(mesh.texture, mesh.uvs[2]) == 255)  # untextured: the white tile
     mesh = read_obj(tmp_path / "t.obj", load_texture=False)
-    assert mesh.texture is None and mesh.uvs.shape == (2, 3, 2)
+    assert mesh.texture is None and mesh.uvs[0].tolist() == table.tolist()
 
 
 def test_missing_mtl_or_image_keeps_uvs_with_a_warning(tmp_path: Path) -> None:

@@ -42,7 +42,7 @@ from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.io._files import read_bytes
-from meshwright.io._images import decode_texture, encode_png
+from meshwright.io._images import decode_texture, encode_png, texture_atlas
 from meshwright.io._polygons import fan_triangulate, strips_to_triangles
 
 __all__ = ["read_glb", "write_glb"]
@@ -63,8 +63,6 @@ _SUPPORTED_EXTENSIONS = {"KHR_mesh_quantization", "KHR_materials_unlit"}
 _MAX_DEPTH = 64
 _MAX_NODE_VISITS = 100_000  # shared children can make a small file's tree exponentially large
 _MAX_VERTICES = 100_000_000  # all instances together; a small file can reference much data
-_ATLAS_PAD = 2  # pixels of repeated edge around each texture in a merged atlas
-_MAX_ATLAS_PIXELS = 2**28
 
 
 # ----------------------------------------------------------------------------- reading
@@ -503,75 +501,28 @@ class _Reader:
     def atlas(
         self, parts: list[dict[str, Any]], images: list[int]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """One texture for primitives that use several: the images side by side in an atlas
-        (each padded by repeating its edge pixels, so filtering does not bleed), every
-        primitive's UVs mapped into its image's tile; primitives without a texture map to a
-        white tile. Returns the atlas (h, w, 3) uint8 and per-corner uvs (m, 3, 2)."""
-        tiles = [self.image(i) for i in images]
-        plain = any(p["image"] is None or "uv" not in p for p in parts)
-        if plain:
-            tiles.append(np.full((4, 4, 3), 255, np.uint8))
-        pad = _ATLAS_PAD
-        boxes, width, height = _pack([(t.shape[1] + 2 * pad, t.shape[0] + 2 * pad) for t in tiles])
-        if width * height > _MAX_ATLAS_PIXELS:
-            raise self.fail(
-                f"primitives use {len(images)} textures, too large to merge into one atlas "
-                f"({width}x{height} pixels); read with load_texture=False"
-            )
-        atlas = np.zeros((height, width, 3), np.uint8)
-        for tile, (x, y) in zip(tiles, boxes, strict=True):
-            padded = np.pad(tile, ((pad, pad), (pad, pad), (0, 0)), mode="edge")
-            atlas[y : y + padded.shape[0], x : x + padded.shape[1]] = padded
+        """One texture for primitives that use several (:func:`texture_atlas`): each
+        primitive's UVs mapped into its image's tile, primitives without a texture (or
+        without UVs) onto a white tile. Returns the atlas and per-corner uvs (m, 3, 2)."""
         slot = {image: k for k, image in enumerate(images)}
-        pieces = []
-        clamped = 0
+        face_tile, corners = [], []
         for p in parts:
             m = len(p["faces"])
             if p["image"] is None or "uv" not in p:
-                k, corner = len(tiles) - 1, np.full((m, 3, 2), 0.5)
+                face_tile.append(np.full(m, -1, np.int64))
+                corners.append(np.full((m, 3, 2), 0.5))
             else:
-                k, corner = slot[p["image"]], p["uv"][p["faces"]]
-                # a triangle in another repeat of the texture (uv beyond 0..1) moves back into
-                # 0..1 by whole periods; one spanning a texture edge cannot, and is clamped
-                shift = np.floor(np.nan_to_num(corner.min(axis=1, keepdims=True)))
-                corner = corner - shift
-                outside = ~((corner >= -1e-6) & (corner <= 1 + 1e-6)).all(axis=(1, 2))
-                clamped += int(outside.sum())
-                corner = np.clip(np.nan_to_num(corner), 0.0, 1.0)
-            h, w = tiles[k].shape[:2]
-            x0, y0 = boxes[k][0] + pad, boxes[k][1] + pad
-            # uv (v up) -> pixel position in the tile -> uv in the atlas
-            u = (x0 + corner[..., 0] * w) / width
-            v = 1.0 - (y0 + (1.0 - corner[..., 1]) * h) / height
-            pieces.append(np.stack([u, v], axis=-1))
-        self.notes.append(
-            f"primitives use {len(images)} textures: merged them into one {width}x{height} "
-            "atlas (UVs remapped into it)"
+                face_tile.append(np.full(m, slot[p["image"]], np.int64))
+                corners.append(p["uv"][p["faces"]])
+        atlas, uvs, notes = texture_atlas(
+            [self.image(i) for i in images],
+            np.concatenate(face_tile),
+            np.concatenate(corners),
+            path=self.path,
         )
-        if clamped:
-            self.notes.append(
-                f"{clamped} triangles repeat their texture across its edge; their UVs were "
-                "clamped into their atlas tile"
-            )
-        return atlas, np.concatenate(pieces)
-
-
-def _pack(sizes: list[tuple[int, int]]) -> tuple[list[tuple[int, int]], int, int]:
-    """Shelf packing of (width, height) boxes, tallest first, in rows about as wide as the
-    square root of their total area; returns each box's (x, y) and the atlas size."""
-    row_width = max(max(w for w, _ in sizes), int(np.ceil(np.sqrt(sum(w * h for w, h in sizes)))))
-    order = sorted(range(len(sizes)), key=lambda i: -sizes[i][1])
-    boxes: list[tuple[int, int]] = [(0, 0)] * len(sizes)
-    x = y = shelf = width = 0
-    for i in order:
-        w, h = sizes[i]
-        if x and x + w > row_width:
-            x, y, shelf = 0, y + shelf, 0
-        boxes[i] = (x, y)
-        x += w
-        shelf = max(shelf, h)
-        width = max(width, x)
-    return boxes, width, y + shelf
+        self.notes.append(f"primitives use {len(images)} textures: {notes[0]}")
+        self.notes.extend(notes[1:])
+        return atlas, uvs
 
 
 def _is_int(value: Any) -> bool:

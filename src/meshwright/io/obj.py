@@ -9,8 +9,9 @@ materials used, loaded with Pillow into ``Mesh.texture`` with per-corner ``uvs``
 Choices, each recorded in ``meta["warnings"]`` when it applies:
 
 - a missing MTL file, material or texture image: the UVs are kept, the texture is None;
-- several different ``map_Kd`` images in use: :class:`FormatError` (a Mesh holds one texture;
-  merge them into one atlas first), unless ``load_texture=False``;
+- several different ``map_Kd`` images in use: merged into one atlas (a Mesh holds one
+  texture), each face's UVs remapped into its material's tile, faces of untextured materials
+  on a white tile;
 - a vertex used with several normals (hard edges): its normals are averaged;
 - colours or UVs on only some vertices / corners: dropped;
 - face corners naming ``vt`` / ``vn`` entries the file does not define (``f 1/1/1`` with no
@@ -45,7 +46,7 @@ from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.io._files import read_bytes
-from meshwright.io._images import encode_png, read_texture
+from meshwright.io._images import encode_png, read_texture, texture_atlas
 from meshwright.io._polygons import fan_triangulate
 from meshwright.io._textlines import bare_message, cut_note, dropped_cut_note, unterminated_tail
 
@@ -92,7 +93,7 @@ def read_obj(path: str | os.PathLike[str], *, load_texture: bool = True) -> Mesh
 
     Raises:
         FormatError: missing file, binary data, no vertices, malformed numbers, vertex
-            indices out of range, a corrupt texture image, several texture images in use.
+            indices out of range, a corrupt texture image, textures too large to merge.
 
     Example:
         >>> import tempfile, pathlib
@@ -142,7 +143,7 @@ def _read(
     n = len(vertices)
     uv_table = _parse_table(scan.vt, 1, "vt", path)
     vn_table = _parse_table(scan.vn, 3, "vn", path)
-    faces = np.zeros((0, 3), np.int64)
+    faces, polygon = np.zeros((0, 3), np.int64), np.zeros(0, np.int64)
     uvs = normals = None
     if scan.f:
         faces, polygon, v_idx, vt_idx, vn_idx, corners = _parse_faces(
@@ -164,7 +165,7 @@ def _read(
             raise FormatError(str(exc), path=path) from None
     texture = None
     if load_texture and (scan.mtllibs or meta.get("materials")):
-        texture = _load_material_texture(path, scan, meta, notes)
+        texture, uvs = _load_material_texture(path, scan, meta, notes, polygon, uvs)
     if uvs is None:
         texture = None
     elif texture is None:
@@ -461,9 +462,16 @@ def _vertex_normals(
 
 
 def _load_material_texture(
-    path: Path, scan: _Scan, meta: dict[str, Any], notes: list[str]
-) -> np.ndarray | None:
-    """The one texture image of the materials the faces use (see the module docstring)."""
+    path: Path,
+    scan: _Scan,
+    meta: dict[str, Any],
+    notes: list[str],
+    polygon: np.ndarray,
+    uvs: np.ndarray | None,
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The texture of the materials the faces use, and the uvs for it: one image as it is;
+    several merged into one atlas (:func:`texture_atlas`), the uvs of each face mapped into
+    its material's tile (faces of untextured materials onto a white tile)."""
     maps: dict[str, str] = {}
     found = False
     for lib in scan.mtllibs:
@@ -482,21 +490,28 @@ def _load_material_texture(
             continue
         if maps[name] not in images:
             images.append(maps[name])
+    missing = [name for name in images if not (path.parent / name).is_file()]
+    for name in missing:
+        notes.append(f"texture image {name!r} not found beside the OBJ")
+    images = [name for name in images if name not in missing]
     if not images:
-        return None
-    if len(images) > 1:
-        raise FormatError(
-            f"faces use {len(images)} different texture images ({', '.join(images)}); a Mesh "
-            "holds one texture: merge them into one atlas, or read with load_texture=False to "
-            "keep the UVs without a texture",
-            path=path,
-        )
-    image = path.parent / images[0]
-    if not image.is_file():
-        notes.append(f"texture image {images[0]!r} not found beside the OBJ")
-        return None
-    meta["texture_file"] = str(image)
-    return read_texture(image)
+        return None, uvs
+    if len(images) == 1 or uvs is None:
+        meta["texture_file"] = str(path.parent / images[0])
+        if len(images) > 1:
+            meta["texture_files"] = [str(path.parent / name) for name in images]
+        return read_texture(path.parent / images[0]), uvs
+    meta["texture_files"] = [str(path.parent / name) for name in images]
+    tile_of_material = np.array(
+        [images.index(maps[m]) if maps.get(m) in images else -1 for m in scan.materials] + [-1],
+        dtype=np.int64,
+    )  # the last entry for faces before any usemtl (material -1)
+    face_material = np.asarray(scan.f_material, dtype=np.int64)[polygon]
+    tiles = [read_texture(path.parent / name) for name in images]
+    atlas, merged, more = texture_atlas(tiles, tile_of_material[face_material], uvs, path=path)
+    notes.append(f"faces use {len(images)} texture images: {more[0]}")
+    notes.extend(more[1:])
+    return atlas, merged
 
 
 def _find_library(folder: Path, names: str) -> Path | None:
