@@ -138,7 +138,11 @@ def convert_command(
         typer.Option("--no-texture", help="Drop the texture image (keep geometry and UVs)."),
     ] = False,
 ) -> None:
-    """Convert between formats (PLY, OBJ, GLB, PCD, XYZ/CSV, LAS/LAZ, point/edge lists, ...)."""
+    """Convert between formats (PLY, OBJ, GLB, OFF, PCD, XYZ/CSV, LAS/LAZ, point/edge lists, ...).
+
+    Camera files convert among meshwright .json, Open3D .open3d.json, OpenCV .yml / .xml and
+    (read only) Middlebury _par.txt.
+    """
     from meshwright.io.convert import prepare_conversion
     from meshwright.io.registry import format_for, save
 
