@@ -364,6 +364,12 @@ def load_points(path: Path, *, face_normals: bool = False, min_points: int = 1) 
 def load_mesh(path: Path, *, min_faces: int = 1) -> Mesh:
     """The triangle mesh in ``path`` (FormatError for anything else, or one without faces)."""
     obj = load_any(path)
+    if isinstance(obj, PointCloud):
+        raise FormatError(
+            f"holds a point cloud ({len(obj):,} points, no faces), not a triangle mesh; mesh it "
+            "first (meshwright mesh poisson|delaunay|bpa ...)",
+            path=path,
+        )
     if not isinstance(obj, Mesh):
         raise FormatError(f"holds a {type(obj).__name__}, not a triangle mesh", path=path)
     if obj.n_faces < min_faces:
