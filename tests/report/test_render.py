@@ -182,7 +182,9 @@ def test_point_cloud_coloured_by_height_and_attribute(backend: str) -> None:
     rng = np.random.default_rng(1)
     pts = rng.uniform(-1, 1, (4000, 3))
     cloud = PointCloud(pts, attributes={"error": pts[:, 0]})
-    by_height = render(cloud, view="front", width=W, height=H, point_size=5, backend=backend)
+    by_height = render(
+        cloud, view="front", width=W, height=H, point_size=5, legend=False, backend=backend
+    )
     top, bottom = by_height[int(0.12 * H), W // 2], by_height[int(0.88 * H), W // 2]
     assert top[0] > 180 and top[1] > 180 and top[2] < 120  # viridis high end: yellow
     assert bottom[2] > bottom[1] and bottom[0] < 120  # low end: dark purple/blue
@@ -194,6 +196,7 @@ def test_point_cloud_coloured_by_height_and_attribute(backend: str) -> None:
         point_size=5,
         color_by="error",
         colormap="gray",
+        legend=False,
         backend=backend,
     )
     assert by_attr[H // 2, int(0.3 * W)].mean() < by_attr[H // 2, int(0.7 * W)].mean() - 60
@@ -263,10 +266,19 @@ def test_mesh_colour_modes(backend: str) -> None:
     grey = render(mesh, view="front", width=80, height=60, backend=backend)
     centre = grey[30, 40].astype(int)
     assert centre.max() - centre.min() <= 2 and 120 < centre.mean() < 250
-    by_height = render(mesh, view="front", width=80, height=60, color_by="height", backend=backend)
+    by_height = render(
+        mesh, view="front", width=80, height=60, color_by="height", legend=False, backend=backend
+    )
     assert by_height[12, 40, 1] > by_height[48, 40, 1]  # viridis: greener/yellower higher
     by_vertex_attr = render(
-        mesh, view="front", width=80, height=60, color_by="dist", colormap="gray", backend=backend
+        mesh,
+        view="front",
+        width=80,
+        height=60,
+        color_by="dist",
+        colormap="gray",
+        legend=False,
+        backend=backend,
     )
     assert by_vertex_attr[30, 15].mean() < by_vertex_attr[30, 65].mean()
     by_face = render(mesh, view="front", width=80, height=60, color_by="quality", backend=backend)

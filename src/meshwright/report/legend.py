@@ -171,15 +171,20 @@ Legend = ColorBar | Categories
 
 def categories_of(values: Any, title: str, *, max_entries: int = MAX_LEGEND_ENTRIES) -> Categories:
     """The legend of integer labels ``values`` (n,): every label if at most ``max_entries``,
-    else the ``max_entries - 1`` most frequent and a count of the others."""
+    else the most frequent ones and a count of the others. Negative labels (unassigned, all
+    grey) are one entry, ``-1``, always listed (last)."""
     arr = np.asarray(values)
     lab = np.round(arr[np.isfinite(arr)]) if arr.dtype.kind == "f" else arr
-    labels, counts = np.unique(lab.astype(np.int64), return_counts=True)
+    lab = np.maximum(lab.astype(np.int64), -1)
+    labels, counts = np.unique(lab, return_counts=True)
     hidden = 0
     if len(labels) > max_entries:
-        keep = np.sort(np.argsort(-counts, kind="stable")[: max_entries - 1])
+        unassigned = labels < 0
+        room = max_entries - 1 - int(unassigned.any())  # one line says "+N more"
+        order = np.argsort(-np.where(unassigned, -1, counts), kind="stable")
+        keep = np.concatenate([np.flatnonzero(unassigned), order[:room]])
         hidden = len(labels) - len(keep)
-        labels = labels[keep]
+        labels = labels[np.unique(keep)]
     ordered = sorted(labels.tolist(), key=lambda v: (v < 0, v))  # unassigned last
     return Categories(tuple(ordered), category_colors(np.array(ordered)), title, hidden)
 
@@ -191,11 +196,11 @@ def title_of(name: str, unit: str | None) -> str:
 
 def tick_texts(low: float, high: float, count: int = 3) -> list[str]:
     """Labels of ``count`` evenly spaced values from ``low`` to ``high``, all with the same
-    number of decimals, enough to tell them apart.
+    number of decimals: the fewest that write each value to 0.5 % of the range.
 
     Example:
         >>> tick_texts(0.0, 64.0), tick_texts(0.0123, 0.0456), tick_texts(-2.5, 2.5)
-        (['0', '32', '64'], ['0.012', '0.029', '0.046'], ['-2.5', '0.0', '2.5'])
+        (['0', '32', '64'], ['0.0123', '0.0290', '0.0456'], ['-2.5', '0.0', '2.5'])
         >>> tick_texts(-0.00068, 0.00088), tick_texts(2e6, 3e6)
         (['-0.00068', '0.00010', '0.00088'], ['2e+06', '2.5e+06', '3e+06'])
     """
@@ -204,9 +209,13 @@ def tick_texts(low: float, high: float, count: int = 3) -> list[str]:
     span = high - low
     if mag == 0:
         return ["0"] * len(values)
-    ref = span / max(count - 1, 1) if span > 0 else mag
-    decimals = max(0, 1 - math.floor(math.log10(ref)))
-    if mag >= 1e6 or decimals > 7:
+    if mag >= 1e6:
+        return [f"{v:.3g}" for v in values]
+    tolerance = 0.005 * span if span > 0 else 0.0005 * mag  # 0.5 % of the range
+    decimals = next(
+        (d for d in range(8) if np.max(np.abs(np.round(values, d) - values)) <= tolerance), None
+    )
+    if decimals is None:
         return [f"{v:.3g}" for v in values]
     texts = [f"{v:.{decimals}f}" for v in values]
     return [t[1:] if t.startswith("-") and not t.strip("-0.") else t for t in texts]  # no -0

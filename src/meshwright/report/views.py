@@ -139,6 +139,7 @@ _CONTACT = 0.03  # points within 3 % of the extent of the lowest one touch the g
 _CLEAR_WIN = 1.5  # a footprint must beat the other by this factor to decide
 _PLY_WIN = 5.0  # ... and by this factor to overrule the y-up convention of PLY scans
 _MIN_SUPPORT = 0.02  # footprints below 2 % of the extent squared decide nothing
+_FLAT = 0.25  # data thinner than this share of its other sizes along z (or y) is flat
 
 
 def choose_up(
@@ -154,14 +155,16 @@ def choose_up(
     2. survey coordinates (a centre more than 50 extents and 1000 units from the origin): +z;
     3. an organised cloud in a camera frame (``meta["grid_shape"]`` and every point in front
        of the camera, z > 0): -y (OpenCV camera, y down);
-    4. how the data would stand: of +z and +y, the axis along which it rests most stably on
+    4. flat data: z (or y) spans less than a quarter of both other sizes (a terrain, a
+       relief): that axis;
+    5. how the data would stand: of +z and +y, the axis along which it rests most stably on
        its lowest points: the footprint (convex hull of the points within 3 % of the extent
        above the lowest ones; a quarter of its area when the centroid is outside it) must be
        at least 2 % of the extent squared and 1.5 times the other one (5 times for +z in a
        PLY file: a range scan is a sheet seen along z). A terrain, or a floor with a ball on
-       it, rests flat on its up axis; the Stanford bunny on its feet (+y); a tower on its
-       base;
-    5. otherwise PLY files +y (the Stanford convention), anything else +z.
+       it, rests flat on its up axis; the Stanford bunny on its feet (+y). Tall thin objects
+       rest more stably lying down: they are drawn lying unless their file type decides;
+    6. otherwise PLY files +y (the Stanford convention), anything else +z.
 
     Args:
         points: (n, 3) float64 points (a mesh's vertices), or None.
@@ -195,6 +198,11 @@ def choose_up(
         return "+z", "survey coordinates (far from the origin) are z-up"
     if meta and meta.get("grid_shape") is not None and np.mean(pts[:, 2] > 0) > 0.99:
         return "-y", "an organised cloud in a camera frame (y down)"
+    size = hi - lo
+    for axis, k in (("+z", 2), ("+y", 1)):
+        others = [size[i] for i in range(3) if i != k]
+        if size[k] < _FLAT * min(others):
+            return axis, f"flat data (a terrain, a relief) lies across {axis[1]}"
     score = {"+z": _support(pts, 2, extent), "+y": _support(pts, 1, extent)}
     for axis, other in (("+z", "+y"), ("+y", "+z")):
         # a PLY range scan is a sheet seen along z: z must win clearly against PLY's +y
