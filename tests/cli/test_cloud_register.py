@@ -250,3 +250,43 @@ def test_cloud_merge_fuses_without_chaining(data_dir: Path, tmp_path: Path, caps
     m = json.loads((tmp_path / "m.metrics.json").read_text())["merge"]
     assert m["points_out"] == len(load(out)) == 75_988 and m["fused"] == 4_365
     assert m["largest_reach"]["value"] < 0.001 and m["groups_across_inputs"] > 500
+
+
+def test_cloud_icp_starts_from_the_relative_pose_of_a_poses_file(
+    pcl, tmp_path: Path, capsys
+) -> None:
+    bun0, bun4, truth = pcl
+    guess = RigidTransform.from_rotvec([0.0, 0.03, 0.0], [0.002, 0.0, 0.0]) @ truth
+    poses = tmp_path / "poses.json"
+    doc = {
+        "direction": "scan -> reference (p_ref = T @ p_scan)",
+        "reference": "ref",
+        "unit": None,
+        # both scans into a third frame: the guess is inv(T[bun4]) @ T[bun0]
+        "poses": {
+            "bun0.pcd": RigidTransform.from_rotvec([0.5, 0.1, 0.0], [1.0, 0, 0]).as_matrix(),
+            "bun4.pcd": None,
+        },
+    }
+    T0 = RigidTransform.from_matrix(doc["poses"]["bun0.pcd"])
+    doc["poses"]["bun4.pcd"] = (T0 @ guess.inverse()).as_matrix().tolist()
+    doc["poses"]["bun0.pcd"] = T0.as_matrix().tolist()
+    poses.write_text(json.dumps(doc))
+    out = tmp_path / "aligned.ply"
+    # the 1 cm radius that fails from the identity converges from the relative pose
+    code, _, err = run(
+        capsys, "cloud", "icp", bun0, bun4, "--init", poses, "--max-distance", "0.01",
+        "--stages", "1", "--out", out,
+    )  # fmt: skip
+    assert code == 0, err
+    angle, shift = _err(
+        truth, RigidTransform.from_matrix(read_matrix_text(out.with_suffix(".matrix.txt")))
+    )
+    assert angle < 1.0 and shift < 1e-3, (angle, shift)
+    m = json.loads((tmp_path / "aligned.metrics.json").read_text())["icp"]
+    assert m["init"]["pose"] == "inv(T[bun4.pcd]) @ T[bun0.pcd]"
+    assert np.allclose(m["init"]["matrix"], guess.as_matrix(), atol=1e-9)
+    code, _, err = run(
+        capsys, "cloud", "icp", bun0, bun0, "--init", tmp_path / "missing.json", "--out", out
+    )
+    assert code == 2 and err.startswith("error:")

@@ -80,6 +80,37 @@ def read_motion(
     return motion_from_matrix(matrix, what=f"the matrix in {what}"), source
 
 
+def relative_motion(
+    path: Path, source: str, target: str
+) -> tuple[RigidTransform | SimilarityTransform, dict[str, Any]]:
+    """source -> target from a ``poses.json`` holding both (scan -> reference each):
+    ``inv(T[target]) @ T[source]``; (transform, description for the metrics)."""
+    from meshwright.cloud.transforms import motion_from_matrix
+    from meshwright.io.poses import read_poses
+
+    doc = read_poses(path)
+    missing = [name for name in (source, target) if name not in doc.poses]
+    if missing:
+        raise ValidationError(
+            f"{path} holds no pose for {' and '.join(missing)} (it holds "
+            f"{_listing(list(doc.poses))}); name the entry to use with --init-name"
+        )
+    what = f"the matrix in {path}"
+    Ts = motion_from_matrix(doc.poses[source], what=f"{what} pose {source!r}")
+    Tt = motion_from_matrix(doc.poses[target], what=f"{what} pose {target!r}")
+    relative = motion_from_matrix(
+        Tt.inverse().as_matrix() @ Ts.as_matrix(), what=f"inv(T[{target}]) @ T[{source}]"
+    )
+    description = {
+        "file": str(path),
+        "pose": f"inv(T[{target}]) @ T[{source}]",
+        "direction": doc.direction,
+        "reference": doc.reference,
+        "unit": doc.unit,
+    }
+    return relative, description
+
+
 def _listing(keys: list[str]) -> str:
     shown = ", ".join(keys[:8])
     return shown + (f", ... ({len(keys)} in all)" if len(keys) > 8 else "")
@@ -188,12 +219,17 @@ def icp_command(
         Path | None,
         typer.Option(
             "--init",
-            help="Starting guess, source -> target: a 4x4 matrix text file or a poses.json "
-            "(entry named like SOURCE, or --init-name). Default: identity.",
+            help="Starting guess, source -> target: a 4x4 matrix text file, or a poses.json "
+            "of `meshwright register` holding both SOURCE and TARGET (the guess is then "
+            "inv(T[TARGET]) @ T[SOURCE]), or one of its entries with --init-name. "
+            "Default: identity.",
         ),
     ] = None,
     init_name: Annotated[
-        str | None, typer.Option("--init-name", help="Entry of an --init poses.json.")
+        str | None,
+        typer.Option(
+            "--init-name", help="Entry of an --init poses.json to use as source -> target."
+        ),
     ] = None,
     max_distance: Annotated[
         float | None,
@@ -254,7 +290,10 @@ def icp_command(
     start: RigidTransform | None = None
     init_source: dict[str, Any] | None = None
     if init is not None:
-        guess, init_source = read_motion(init, name=init_name, default_name=source_in.name)
+        if init.suffix.lower() == ".json" and init_name is None:
+            guess, init_source = relative_motion(init, source_in.name, target_in.name)
+        else:
+            guess, init_source = read_motion(init, name=init_name)
         if isinstance(guess, SimilarityTransform):
             raise ValidationError(
                 f"--init {init} holds a similarity (scale {guess.s:.6g}); ICP refines a rigid "
