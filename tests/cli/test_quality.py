@@ -147,3 +147,19 @@ def test_remesh_refuses_a_tiny_target_edge_before_any_work(
     args = ["mesh", "remesh", str(path), "--out", str(out), "--target-edge", "0.05"]
     with pytest.raises(MeshwrightError, match=r"more than the limit of 2,000 \(set with --max-f"):
         _run(app, [*args, "--max-faces", "2000"])
+
+
+def test_remesh_of_a_non_manifold_mesh_points_to_mesh_repair(
+    app: typer.Typer, tmp_path: Path
+) -> None:
+    from meshwright.core.errors import DegenerateGeometryError
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1]], float)
+    fin = tmp_path / "fin.ply"
+    save(Mesh(v, np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])), fin)
+    out = tmp_path / "o.ply"
+    with pytest.raises(DegenerateGeometryError) as err:
+        _run(app, ["mesh", "remesh", str(fin), "--out", str(out)])
+    assert "edge-manifold" in str(err.value)
+    assert f"`meshwright mesh repair {fin} --out FIXED.ply`" in str(err.value)
+    assert not out.exists()

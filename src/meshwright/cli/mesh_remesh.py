@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 
 from meshwright.cli import common
-from meshwright.core.errors import ValidationError
+from meshwright.core.errors import DegenerateGeometryError, ValidationError
 
 
 def remesh_command(
@@ -64,9 +64,16 @@ def remesh_command(
 ) -> None:
     """Isotropic remeshing (pymeshlab): near-equilateral triangles, before/after reliability."""
     from meshwright.surface.remesh import check_remesh_size, isotropic_remesh, mean_edge_length
+    from meshwright.surface.topology import require_edit_mesh
 
     mesh = common.load_mesh(src)
     unit = common.unit_of(mesh)
+    try:
+        require_edit_mesh(mesh.faces, operation="isotropic remeshing")
+    except DegenerateGeometryError as exc:
+        raise DegenerateGeometryError(
+            f"{exc}; `meshwright mesh repair {src} --out FIXED.ply` does that"
+        ) from None
     if target_edge is not None and not (target_edge > 0 and math.isfinite(target_edge)):
         raise ValidationError(f"`--target-edge` must be a finite length > 0, got {target_edge!r}")
     check_remesh_size(
