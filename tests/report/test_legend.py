@@ -94,6 +94,9 @@ def test_color_bar_panel_shows_the_gradient_high_at_the_top_with_numbers() -> No
     assert panel_width(bar, 48) > panel_width(ColorBar(bar.table, 0, 64, "disparity"), 48)
     with pytest.raises(ValidationError, match="16 pixels"):
         draw_legend(bar, 10)
+    # clamped ends are written "< low" / "> high": wider labels, another panel
+    clamped = ColorBar(bar.table, 0.0, 64.0, "disparity (px)", below=True, above=True)
+    assert panel_width(clamped, 300, max_width=0) > panel_width(bar, 300, max_width=0)
 
 
 def test_category_panel_has_one_swatch_per_listed_label() -> None:

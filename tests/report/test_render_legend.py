@@ -111,6 +111,23 @@ def test_colour_bar_states_the_quantity_and_its_unit() -> None:
     assert not np.array_equal(bar_mm, bar_m) and np.array_equal(bar_mm[top:], bar_m[top:])
 
 
+def test_far_stray_values_do_not_wash_out_the_colours() -> None:
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(0.0, 1.0, (5000, 3))
+    pts[:5, 2] = 100.0  # a few reprojection outliers far above
+    rgb, bar = _cloud_colors(PointCloud(pts, unit="m"), "height", "+z", None, None)
+    assert bar.low == pytest.approx(0.0, abs=1e-3) and 1.4 < bar.high < 1.6
+    assert bar.above and not bar.below
+    # the body spans the colormap (it would be one dark colour with 0..100)
+    body = np.linalg.norm(rgb[5:] - rgb[5:].mean(axis=0), axis=1)
+    assert body.std() > 0.1
+    assert np.allclose(rgb[:5], colormap_table("viridis")[255] / 255.0)  # the end colour
+    given = _cloud_colors(PointCloud(pts), "height", "+z", None, (0.0, 100.0))[1]
+    assert (given.low, given.high, given.above) == (0.0, 100.0, False)
+    few = _cloud_colors(PointCloud(pts[:500]), "height", "+z", None, None)[1]
+    assert few.high == pytest.approx(100.0)  # too few values to call any of them stray
+
+
 def test_camera_render_keeps_its_pixels_and_adds_the_bar_at_the_right(backend: str) -> None:
     cam = Camera(200, 150, [[180, 0, 99.5], [0, 180, 74.5], [0, 0, 1]], t=[0.0, 0.0, 100.0])
     mesh = _sphere()

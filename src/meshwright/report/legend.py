@@ -141,12 +141,16 @@ class ColorBar:
         table: (256, 3) uint8 RGB colormap, low to high.
         low, high: the values at the ends of the scale, in the unit of ``title``.
         title: what the colours show, with the unit (``"height (mm)"``).
+        below, above: whether values beyond ``low`` / ``high`` exist and share the end
+            colour (the number is then written ``< low`` / ``> high``).
     """
 
     table: np.ndarray
     low: float
     high: float
     title: str
+    below: bool = False
+    above: bool = False
 
 
 @dataclass(frozen=True)
@@ -308,6 +312,10 @@ def _layout(legend: Legend, height: int, size: int) -> dict[str, Any]:
             ticks = tick_texts(legend.low, legend.high, count)
         else:
             ticks = tick_texts(legend.low, legend.low, 1)
+        if len(ticks) > 1 and legend.above:
+            ticks[-1] = "> " + ticks[-1]
+        if len(ticks) > 1 and legend.below:
+            ticks[0] = "< " + ticks[0]
         if not title_lines and " (" in legend.title:  # the unit goes with the numbers
             unit = legend.title.rsplit(" (", 1)[1].rstrip(")")
             ticks = [f"{t} {unit}" for t in ticks]

@@ -9,6 +9,15 @@
   two-sided, so inconsistently wound faces still look right.
 - Point clouds: round splats of ``point_size`` pixels, unlit, in their colours or coloured by
   height or an attribute.
+- Colour-mapped pictures (height, scalar attributes) carry a colour bar at the right: the
+  range, a middle value and the unit (the object's for height and lengths such as deviation
+  or error, ``meta["attribute_units"]`` where stated, px for disparities). Integer labels
+  (``segment``, ``cluster``, ``scan``, ``source``, ...) get the categorical palette of
+  :mod:`meshwright.report.legend` (unassigned ``-1`` grey) and a label legend instead.
+- ``up="auto"`` picks the up axis from the file type and how the data rests
+  (:func:`meshwright.report.views.choose_up`) and logs the choice (``--verbose``).
+- Nothing is drawn blank: a mesh whose faces all have zero area, an empty cloud and a view
+  with nothing in it raise (:class:`BlankPictureError` for the last).
 - Views: presets ``front``, ``back``, ``left``, ``right``, ``top``, ``bottom``, ``iso``
   (default), or ``az=<deg>,el=<deg>`` (see :mod:`meshwright.report.views` for the axes and the
   ``up`` convention); the object's extent is framed automatically. Or a meshwright
@@ -194,9 +203,32 @@ def _mapped(
         return category_colors(arr) / 255.0, categories_of(arr, name)
     cmap = "viridis" if wanted is None else str(colormap)
     vals = np.asarray(values, dtype=np.float64)
-    rgb = apply_colormap(vals, colormap=cmap, value_range=value_range)
     lo, hi = finite_range(vals, value_range)
-    return rgb / 255.0, ColorBar(colormap_table(cmap), lo, hi, title_of(name, unit))
+    below = above = False
+    if value_range is None:
+        lo, hi, below, above = _robust_range(vals, lo, hi)
+    rgb = apply_colormap(vals, colormap=cmap, value_range=(lo, hi))
+    bar = ColorBar(colormap_table(cmap), lo, hi, title_of(name, unit), below, above)
+    return rgb / 255.0, bar
+
+
+def _robust_range(values: np.ndarray, lo: float, hi: float) -> tuple[float, float, bool, bool]:
+    """The colour range of ``values``: min and max, except far stray values.
+
+    As for the framing: when the full range is more than 3x that of the central 99 % of the
+    values, the range ends half the central range beyond it; the values outside share the end
+    colours (and the colour bar says ``<`` / ``>``).
+    """
+    finite = values[np.isfinite(values)]
+    if finite.size < _MIN_ROBUST_FRAMING:
+        return lo, hi, False, False
+    step = max(1, finite.size // _MAX_FRAMING_POINTS)
+    p_lo, p_hi = (float(v) for v in np.percentile(finite[::step], [0.5, 99.5]))
+    central = p_hi - p_lo
+    if central <= 0 or hi - lo <= 3.0 * central:
+        return lo, hi, False, False
+    new_lo, new_hi = max(lo, p_lo - 0.5 * central), min(hi, p_hi + 0.5 * central)
+    return new_lo, new_hi, new_lo > lo, new_hi < hi
 
 
 def _mesh_colors(
@@ -406,7 +438,9 @@ def render(
             (default: labels such as ``segment`` / ``cluster`` / ``scan`` / ``source``
             categorical, everything else viridis).
         value_range: (low, high) for a continuous colormap, in the attribute's unit; default
-            min/max.
+            min/max, or without far stray values (full range over 3x the central 99 %'s: the
+            range then ends half the central range beyond it, and the bar writes ``<`` / ``>``
+            at the clamped ends).
         legend: beside a colour-mapped picture, a colour bar with the value range and unit
             (or the label legend); the picture keeps its size (the view gets narrower), a
             camera render keeps its pixels (the legend is added at the right).
