@@ -218,7 +218,9 @@ def render_command(
     value_range: Annotated[
         str | None,
         typer.Option(
-            "--range", help="'low,high' values at the ends of the colours (default: min, max)."
+            "--range",
+            help="'low,high' values at the ends of the colours (default: min and max; for "
+            "meshes and clouds without far stray values, marked < / > on the bar).",
         ),
     ] = None,
     legend: Annotated[
