@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import os
 import sys
+import tempfile
 import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -189,3 +191,37 @@ def status(message: str) -> Iterator[None]:
     with console().status(message):
         yield
     log(f"{message}: done in {time.perf_counter() - start:.2f} s")
+
+
+@contextlib.contextmanager
+def native_output(label: str) -> Iterator[None]:
+    """Keep what C/C++ libraries print straight to stderr (file descriptor 2, e.g. Poisson
+    reconstruction's "bad average roots" warnings) out of the user's terminal: the lines are
+    captured and re-emitted as :func:`debug` lines (log and ``--verbose``), prefixed ``label``.
+
+    On an interactive terminal without ``--quiet`` nothing is captured (a spinner may be
+    drawing on the same descriptor), so the library's lines show as they come.
+    """
+    if not is_quiet() and sys.stderr.isatty():
+        yield
+        return
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no real descriptor (embedded interpreter, ...)
+        yield
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield
+        finally:
+            with contextlib.suppress(OSError, ValueError):
+                sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            text = sink.read().decode("utf-8", errors="replace")
+    for line in text.splitlines():
+        if line.strip():
+            debug(f"{label}: {line.strip()}")

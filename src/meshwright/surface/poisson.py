@@ -40,6 +40,7 @@ from meshwright.core.checks import check_array, check_positive
 from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
+from meshwright.core.progress import native_output
 
 Trim = Literal["density", "distance", "both", "none"]
 TRIM_MODES: tuple[str, ...] = ("density", "distance", "both", "none")
@@ -274,7 +275,10 @@ def poisson_mesh(
     extent = float(np.ptp(oriented.points, axis=0).max())
     voxel = scale * extent / 2**depth
 
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+    with (
+        native_output("Poisson reconstruction"),
+        o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error),
+    ):
         raw, dens = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
             oriented.to_open3d(),
             depth=depth,
