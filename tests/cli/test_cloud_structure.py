@@ -152,3 +152,21 @@ def test_bad_input_errors(root: typer.Typer, tmp_path: Path) -> None:
         root, ["cloud", "normals", str(src), "--towards", "1,2", "--out", str(tmp_path / "o.ply")]
     )
     assert result.exit_code != 0
+
+
+def test_normals_beyond_the_memory_budget_are_refused(root: typer.Typer, tmp_path: Path) -> None:
+    from meshwright.cloud.normals import normals_memory
+    from meshwright.core.errors import ResourceError
+
+    src = tmp_path / "in.ply"
+    save(sphere_scene(1.0).sample_surface(2000, seed=0).replace(normals=None), src)
+    out = tmp_path / "n.ply"
+    need = normals_memory(2000, 20)
+    assert 2000 * 160 < need < 64 * 2**20
+    result = CliRunner().invoke(
+        root, ["cloud", "normals", str(src), "--out", str(out), "--memory", "1M"]
+    )
+    assert isinstance(result.exception, ResourceError)
+    text = str(result.exception)
+    assert text.startswith("--k 20: normals of 2,000 points would need about")
+    assert "budget 1.0 MiB" in text and "use a smaller --k" in text and not out.exists()

@@ -69,11 +69,13 @@ def register(app: typer.Typer) -> None:
         from meshwright.cloud.normals import (
             PROPAGATION_POINTS,
             estimate_normals,
+            normals_memory,
             orient_normals_consistent,
             orient_normals_towards,
         )
         from meshwright.core.errors import DegenerateGeometryError
         from meshwright.core.progress import status, warn
+        from meshwright.core.resources import check_memory
         from meshwright.report.metrics import quantity
 
         if radius is not None and not (radius > 0 and np.isfinite(radius)):
@@ -82,6 +84,12 @@ def register(app: typer.Typer) -> None:
         cloud = common.load_cloud(cloud_in, min_points=3)
         unit = common.unit_of(cloud)
         common.check_length(radius, "--radius", cloud.points, unit)
+        check_memory(
+            normals_memory(len(cloud), k),
+            option=f"--k {k}",
+            what=f"normals of {len(cloud):,} points",
+            advice="use a smaller --k (20-50 suits most scans) or downsample the cloud first",
+        )
         with status("estimating normals"):
             result = estimate_normals(cloud, k=k, radius=radius)
         n = len(result)

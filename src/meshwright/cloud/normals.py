@@ -20,8 +20,12 @@ graph as undirected). Clouds of more than ``max_points`` (default
 :data:`PROPAGATION_POINTS`) points are oriented on a random subset of that many points; every
 other point then takes the sign that agrees with its 3 nearest oriented subset points (their
 summed dot products). Measured peak resident memory of estimation plus consistent orientation
-on a synthetic sphere (``k=20``, graph ``k=10``): 1M points 1.10 -> 0.67 GB, 3M 2.98 ->
-1.1 GB, 10M 9.7 GB (issue report) -> 2.6 GB.
+of a synthetic bumpy sphere (``k=20``, graph ``k=10``, in a fresh process, 2 cores) before ->
+after this layout: 1M points 1.08 -> 0.47 GiB, 3M 2.91 -> 0.93 GiB, 10M 1.35 GiB (the
+``cloud normals`` command with reading and writing PLY: 1M 1.13 -> 0.49 GiB, 10M 9.7 GB as
+reported -> 1.9 GiB). On 3M points the subset orientation (2M or 1M of them) gave the
+same signs as the full graph on all but 1 point. :func:`normals_memory` estimates the peak
+from the options (the command refuses what exceeds the budget).
 
 Degenerate neighbourhoods (fewer than 3 points within ``radius``, or all of them identical or
 collinear) have no PCA normal: they get the normal of the nearest point with a valid one (or
@@ -47,6 +51,27 @@ _REL_EPS = 1e-12
 #: below about 0.7 GB.
 PROPAGATION_POINTS = 2_000_000
 _TRANSFER_K = 3
+
+
+#: Bytes per point the estimation keeps for the whole cloud (points shared with the KD-tree,
+#: its index, coordinate copies, normals, curvature, validity, the output copies) and per
+#: neighbour entry of a chunk (distances, indices, gathered coordinates, temporaries).
+_BYTES_PER_POINT = 160
+_BYTES_PER_NEIGHBOUR = 120
+
+
+def _chunk_rows(k: int) -> int:
+    """Points per query chunk: ``_CHUNK`` at k = 20, fewer for larger k (same memory)."""
+    return max(256, _CHUNK * 20 // max(k, 20))
+
+
+def normals_memory(n: int, k: int) -> int:
+    """Estimated peak memory (bytes) of :func:`estimate_normals` plus consistent orientation
+    of ``n`` points with ``k`` neighbours (measured 1.35 GiB for 10M points, k = 20)."""
+    kk = min(int(k), max(int(n), 1))
+    graph = min(int(n), PROPAGATION_POINTS) * 10 * 32  # the spanning tree's k-NN graph
+    rows = min(int(n), _chunk_rows(kk))
+    return int(n) * _BYTES_PER_POINT + rows * kk * _BYTES_PER_NEIGHBOUR + graph
 
 
 def _check_k(k: object, name: str = "k") -> int:
@@ -148,8 +173,9 @@ def estimate_normals(
     coords = (pts[:, 0].copy(), pts[:, 1].copy(), pts[:, 2].copy())
     # querying in the tree's leaf order keeps neighbouring queries in cache (3x faster)
     order = tree.indices
-    for start in range(0, n, _CHUNK):
-        idx = order[start : start + _CHUNK]
+    chunk = _chunk_rows(kk)
+    for start in range(0, n, chunk):
+        idx = order[start : start + chunk]
         dist, nbr = tree.query(pts[idx], k=kk, distance_upper_bound=bound, workers=workers)
         nrm, curv, ok = _pca_chunk(coords, nbr, np.isfinite(dist))
         normals[idx] = nrm
