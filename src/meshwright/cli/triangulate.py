@@ -97,16 +97,18 @@ def triangulate_command(
     model: Annotated[
         str,
         typer.Option(
-            help="'exact' (distortion Jacobian in the weights) or 'seed' (seed 000's literal "
-            "equations); identical without lens distortion.",
+            help="'exact' (distortion Jacobian in the weights) or 'seed' (the classical "
+            "collinearity iteration: distortion corrections evaluated at the estimate, their "
+            "derivatives omitted); identical without lens distortion.",
         ),
     ] = "exact",
     max_iter: Annotated[
         int, typer.Option("--max-iter", min=1, help="Most Gauss-Newton iterations (count).")
     ] = 10,
 ) -> None:
-    """Intersect observed image points from several calibrated cameras (seed 000), with
-    per-point covariance, sigma0 and residuals."""
+    """Intersect observed image points from several calibrated cameras (least-squares forward
+    ray intersection), with per-point covariance, sigma0 and residuals. Cameras that share
+    one projection centre are refused (no baseline)."""
     from meshwright.core.progress import warn
     from meshwright.geometry.intersection import IntersectionFlag, intersect
     from meshwright.io.observations import read_observations
