@@ -58,8 +58,9 @@ def build_config(
     """
     import pydantic
 
-    from meshwright.pipelines.stereo import PRESETS, StereoConfig
+    from meshwright.pipelines.stereo import PRESET_ALIASES, PRESETS, StereoConfig
 
+    preset = PRESET_ALIASES.get(preset, preset)
     if preset not in PRESETS:
         raise ConfigError(f"unknown --preset {preset!r}; choose one of {', '.join(PRESETS)}")
     data = dict(PRESETS[preset])

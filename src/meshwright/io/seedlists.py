@@ -260,7 +260,7 @@ def read_edges(
             block = range(i + 1, i + 1 + n)
             if block.stop > len(lines):
                 hint = (
-                    "; if one-number lines are edge numbers (the seed's layout), read with "
+                    "; if one-number lines are edge numbers (a numbered-edge layout), read with "
                     "header='id'"
                     if any(len(rows[j]) == 1 for j in range(i + 1, len(lines)))
                     else " (truncated?)"

@@ -126,7 +126,9 @@ class StereoConfig(BaseModel):
         "auto", description="ICP capture radius, `unit`; 'auto' = 4 x the point spacing."
     )
     merge_distance: float | Literal["auto"] = Field(
-        "auto", description="Points closer than this are fused, `unit`; 'auto' = 0.5 x spacing."
+        "auto",
+        description="Points of a group no wider than this are fused into their mean, `unit`; "
+        "'auto' = the point spacing.",
     )
     outlier_k: int = Field(20, ge=1, description="Statistical outlier removal: neighbours.")
     outlier_std_ratio: float = Field(2.0, gt=0, description="Outlier threshold, std units.")
@@ -528,7 +530,7 @@ def merge_clouds(
         metrics[f"icp_pair{p}"] = entry
         aligned.append(moved.with_attribute("pair", np.full(len(moved), p, np.int64)))
     stacked = merge([a.replace(attributes={"pair": a.attributes["pair"]}) for a in aligned])
-    distance = _auto(config.merge_distance, 0.5 * spacing)
+    distance = _auto(config.merge_distance, spacing)
     fused = merge_close_points(stacked, distance)
     clean, inliers = remove_statistical(
         fused.cloud, k=config.outlier_k, std_ratio=config.outlier_std_ratio

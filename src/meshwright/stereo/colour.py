@@ -86,7 +86,8 @@ def _lut_meanstd(src: np.ndarray, ref: np.ndarray, per_channel: bool) -> np.ndar
     if np.any(std_s == 0):
         raise ValidationError(
             "an image (or one of its channels) is constant inside its mask (std = 0): "
-            "eq. 6 divides by its std; use a mask with texture"
+            "mean/std normalisation divides by it; use a mask with texture or the "
+            "'histogram' normalisation"
         )
     levels = np.arange(256, dtype=np.float64)[:, None]
     return (std_r / std_s) * (levels - mean_s) + mean_r  # (256, c) or (256, 1)
