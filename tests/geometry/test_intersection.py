@@ -171,17 +171,17 @@ def test_strong_distortion_exact_and_precise() -> None:
     X = rng.uniform(-1.0, 1.0, (20, 3))  # reaches the image corners, where distortion is strong
     uv = project_all(cams, X)
     assert np.isfinite(uv).all()
-    for model in ("exact", "seed"):
+    for model in ("exact", "linearised"):
         res = intersect_dense(cams, uv, model=model)  # type: ignore[arg-type]
         assert np.abs(res.points - X).max() < 1e-9, model
         assert np.nanmax(np.abs(res.residuals)) < 1e-6
     ratios = {}
-    for model in ("exact", "seed"):
+    for model in ("exact", "linearised"):
         err, cov, res = monte_carlo(cams, X, 1000, 0.5, model, seed=7)
         ratios[model] = err.std(axis=0) / np.sqrt(np.einsum("nii->ni", cov))
         assert abs(np.mean(res.sigma0**2) / 0.25 - 1) < 0.05
     assert np.all(np.abs(ratios["exact"] - 1) < 0.10), ratios["exact"]
-    assert ratios["seed"].max() > 1.2  # measured 1.38: the seed's Q ignores the distortion
+    assert ratios["linearised"].max() > 1.2  # measured 1.38: the seed's Q ignores the distortion
 
 
 # ----------------------------------------------------------------------------- the seed
@@ -216,7 +216,7 @@ def seed_literal(
     return X, float(np.sqrt(s0sq)), s0sq * Ninv, v
 
 
-@pytest.mark.parametrize(("dist", "model"), [(None, "exact"), (STRONG, "seed")])
+@pytest.mark.parametrize(("dist", "model"), [(None, "exact"), (STRONG, "linearised")])
 def test_equals_the_seed_equations_on_collinearity_cameras(
     dist: Sequence[float] | None, model: str
 ) -> None:

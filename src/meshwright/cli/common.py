@@ -354,6 +354,14 @@ def load_points(path: Path, *, face_normals: bool = False, min_points: int = 1) 
         if face_normals:
             normals = obj.computed_vertex_normals() if obj.n_faces else obj.vertex_normals
             cloud = cloud.replace(normals=normals)
+            if normals is not None:
+                usable = np.linalg.norm(np.asarray(normals), axis=1) > 1e-12
+                if not usable.all():
+                    progress.note(
+                        f"{Path(path).name}: {int((~usable).sum()):,} vertices without a "
+                        "face of non-zero area (so without a normal) left out"
+                    )
+                    cloud = cloud.select(usable)
         obj = cloud
     if not isinstance(obj, PointCloud):
         raise FormatError(f"holds a {type(obj).__name__}, not a point cloud or mesh", path=path)

@@ -97,7 +97,7 @@ def triangulate_command(
     model: Annotated[
         str,
         typer.Option(
-            help="'exact' (distortion Jacobian in the weights) or 'seed' (the classical "
+            help="'exact' (distortion Jacobian in the weights) or 'linearised' (the classical "
             "collinearity iteration: distortion corrections evaluated at the estimate, their "
             "derivatives omitted); identical without lens distortion.",
         ),

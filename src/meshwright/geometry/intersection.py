@@ -30,8 +30,8 @@ mapping to the seed, for ``cc = camera.to_collinearity(pixel_size)`` (``c = fx �
   distortion stretches the pixel noise. ``model="exact"`` (default) weights each ray with the
   distortion Jacobian at the measurement (``G``): the first-order least-squares solution of the
   measured pixels, whose ``Q`` matches the Monte-Carlo spread under strong distortion.
-  ``model="seed"`` runs the seed's literal equations (corrections at the estimate, their
-  derivatives omitted) and agrees with a direct implementation on ``CollinearityCamera``.
+  ``model="linearised"`` (alias ``"seed"``) runs the seed's literal equations (corrections at
+  the estimate, their derivatives omitted) and agrees with a direct implementation on ``CollinearityCamera``.
 
 Weights: with per-observation ``Observations.sigma`` (pixels) each row gets ``p = 1 / σ²``
 (px⁻², the unit weight is 1 px) and σ0 is dimensionless (≈ 1 when the sigmas are right);
@@ -74,7 +74,9 @@ from meshwright.core.observations import Observations
 from meshwright.geometry import intersection_kernel as kernel
 from meshwright.geometry.intersection_kernel import IntersectionFlag
 
-Model = Literal["exact", "seed"]
+Model = Literal["exact", "linearised", "seed"]
+#: Older names still accepted: ``seed`` was the linearised collinearity model.
+MODEL_ALIASES: dict[str, str] = {"seed": "linearised"}
 
 
 #: Flags that make a point unusable; ``BAD_OBSERVATION`` alone is informational.
@@ -106,7 +108,7 @@ class IntersectionResult:
         angle_deg: (n,) float64 largest angle between two of the point's rays, degrees.
         flags: (n,) uint8 :class:`IntersectionFlag` bits; 0 for a good point.
         iterations: (n,) int64 Gauss-Newton iterations until the change was below ``tol``.
-        model: ``"exact"`` or ``"seed"`` (see the module docstring).
+        model: ``"exact"`` or ``"linearised"`` (see the module docstring).
         sigma_apriori: the a-priori σ0 used for ``covariance_apriori`` (pixels, or 1 with
             per-observation sigmas), or None.
     """
@@ -502,8 +504,8 @@ def _check_options(
         check_positive(sigma_px, "sigma_px")
     if not np.isfinite(min_angle_deg) or not 0 <= min_angle_deg < 180:
         raise ValidationError(f"`min_angle_deg` must be in [0, 180) degrees, got {min_angle_deg!r}")
-    if model not in ("exact", "seed"):
-        raise ValidationError(f"`model` must be 'exact' or 'seed', got {model!r}")
+    if model not in ("exact", "linearised"):
+        raise ValidationError(f"`model` must be 'exact' or 'linearised', got {model!r}")
 
 
 def _check_cameras(cameras: Sequence[Camera]) -> list[Camera]:
@@ -566,7 +568,8 @@ def intersect(
         min_rays: points with fewer rays are flagged ``TOO_FEW_RAYS`` and not solved (>= 2).
         min_angle_deg: points whose largest angle between two rays is smaller are flagged
             ``SMALL_ANGLE``, degrees.
-        model: ``"exact"`` or ``"seed"`` (how distortion enters; see the module docstring).
+        model: ``"exact"`` or ``"linearised"`` (how distortion enters; see the module
+            docstring).
         workers: threads (default: the number of CPUs).
 
     Returns:
@@ -588,6 +591,7 @@ def intersect(
         >>> np.round(res.points, 9).tolist(), res.flags.tolist()
         ([[0.1, 0.2, 0.3]], [0])
     """
+    model = MODEL_ALIASES.get(model, model)  # type: ignore[assignment]
     _check_options(sigma_px, max_iter, tol, min_rays, min_angle_deg, model, workers)
     cams = _check_cameras(cameras)
     if not isinstance(obs, Observations):
@@ -652,6 +656,7 @@ def intersect_dense(
         ``Observations.from_arrays(uv)``: camera-major, i.e. the rows of
         ``np.nonzero(np.isfinite(uv).all(axis=2))``.
     """
+    model = MODEL_ALIASES.get(model, model)  # type: ignore[assignment]
     _check_options(sigma_px, max_iter, tol, min_rays, min_angle_deg, model, workers)
     cams = _check_cameras(cameras)
     arr = check_array(uv, "uv", shape=(len(cams), None, 2), dtype=np.float64, finite=False)

@@ -232,7 +232,7 @@ class RayChunk:
         """At the points X (3, nc): the residual rows l (2k, nc) (observed minus computed,
         weighted pixels), the design matrix A (3, 2k, nc) (None unless ``jacobian``) and the
         depths p_z (k, nc). The arrays are work buffers, valid until the next call."""
-        if self.pb.model == "seed":
+        if self.pb.model == "linearised":
             return self._evaluate_seed(X, jacobian)
         k, nc, ws = self.k, self.nc, self.ws
         pz = np.einsum("akn,an->kn", self.W2[:, :k], X, optimize=False, out=ws.get("pz", (k, nc)))
@@ -353,7 +353,7 @@ def solve_chunk(
     threshold = pb.tol + 1e-13 * scale
     refresh = True
     for it in range(1, pb.max_iter + 1):
-        if refresh or pb.model == "seed":
+        if refresh or pb.model == "linearised":
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
                 res, J, _ = ch.evaluate(X)
             assert J is not None
