@@ -31,7 +31,8 @@ mapping to the seed, for ``cc = camera.to_collinearity(pixel_size)`` (``c = fx �
   distortion Jacobian at the measurement (``G``): the first-order least-squares solution of the
   measured pixels, whose ``Q`` matches the Monte-Carlo spread under strong distortion.
   ``model="linearised"`` (alias ``"seed"``) runs the seed's literal equations (corrections at
-  the estimate, their derivatives omitted) and agrees with a direct implementation on ``CollinearityCamera``.
+  the estimate, their derivatives omitted) and agrees with a direct implementation on
+  ``CollinearityCamera``.
 
 Weights: with per-observation ``Observations.sigma`` (pixels) each row gets ``p = 1 / σ²``
 (px⁻², the unit weight is 1 px) and σ0 is dimensionless (≈ 1 when the sigmas are right);
