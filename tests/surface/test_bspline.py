@@ -161,6 +161,33 @@ def test_sample_mesh_counts_orientation_and_points() -> None:
         sample_mesh(cyl, 1, 5)
 
 
+def test_separable_chunked_sampling_matches_pointwise_evaluation_and_trims_cells() -> None:
+    rng = np.random.default_rng(3)
+    ku = np.array([0, 0, 0, 0, 0.1, 0.5, 0.6, 0.7, 1, 1, 1, 1.0])
+    kv = np.array([0, 0, 0, 0.2, 0.3, 0.5, 0.6, 0.7, 0.8, 1, 1, 1.0])
+    s = NurbsSurface(rng.normal(size=(8, 9, 3)), rng.uniform(0.5, 2, (8, 9)), ku, kv, 3, 2)
+    nu, nv = 400, 301  # 120,400 samples: two chunks of rows
+    mesh = sample_mesh(s, nu, nv)
+    uv = mesh.vertex_attributes["uv"]
+    S, Su, Sv = evaluate_derivatives(s, uv)
+    np.testing.assert_allclose(mesh.vertices, S, atol=1e-12)
+    n = np.cross(Su, Sv)
+    np.testing.assert_allclose(mesh.vertex_normals, n / np.linalg.norm(n, axis=1, keepdims=True),
+                               atol=1e-9)  # fmt: skip
+    cells = rng.uniform(size=(nu - 1, nv - 1)) < 0.3
+    cells[:, :100] = False
+    trimmed = sample_mesh(s, nu, nv, cells=cells)
+    assert trimmed.n_faces == 2 * int(cells.sum())
+    tuv = trimmed.vertex_attributes["uv"]
+    np.testing.assert_allclose(trimmed.vertices, evaluate(s, tuv), atol=1e-12)
+    assert tuv[:, 1].min() >= kv[2] + 100 / (nv - 1) * (kv[-3] - kv[2]) - 1e-12  # cut columns
+    assert np.isin(np.arange(trimmed.n_vertices), trimmed.faces).all()  # no unused vertices
+    empty = sample_mesh(s, 5, 5, cells=np.zeros((4, 4), dtype=bool))
+    assert empty.n_vertices == 0 and empty.n_faces == 0
+    with pytest.raises(ValidationError, match="cells"):
+        sample_mesh(s, 5, 5, cells=np.ones((5, 5), dtype=bool))
+
+
 def test_json_round_trip_is_exact(tmp_path: Path) -> None:
     rng = np.random.default_rng(7)
     s = NurbsSurface(

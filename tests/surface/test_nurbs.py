@@ -258,10 +258,22 @@ def test_empty_knot_spans_are_singular_or_smoothed() -> None:
     pts = np.column_stack([uv, np.sin(uv[:, 0])])
     with pytest.raises(DegenerateGeometryError, match="singular"):
         fit_bspline(pts, uv, n_control=6, knots="uniform")
+    # the thin-plate penalty where data is missing makes the system regular by itself
     fit = fit_nurbs(pts, n_control=6, uv=uv, knots="uniform", optimize=False)
-    assert fit.smoothing == pytest.approx(1e-6) and np.isfinite(fit.rms)
+    assert fit.smoothing == 0.0 and fit.support_smoothing == pytest.approx(0.01)
+    assert fit.rms < 1e-3
+    # trimmed: sampled only over the data (the corner cell with its single point aside)
+    mesh = fit.sample(31, 31)
+    suv = mesh.vertex_attributes["uv"]
+    assert np.all(np.all(suv <= 0.3 + 1.5 / 30, axis=1) | np.all(suv >= 0.9, axis=1))
+    # without it, the old fallback: a tiny global smoothing
+    plain = fit_nurbs(pts, n_control=6, uv=uv, knots="uniform", optimize=False,
+                      support_smoothing=0.0)  # fmt: skip
+    assert plain.smoothing == pytest.approx(1e-6) and np.isfinite(plain.rms)
     with pytest.raises(ValidationError, match="smoothing"):
         fit_bspline(pts, uv, n_control=6, smoothing=-1.0)
+    with pytest.raises(ValidationError, match="support_smoothing"):
+        fit_nurbs(pts, n_control=6, support_smoothing=float("nan"))
 
 
 def test_optimize_rejects_bad_options() -> None:
@@ -274,6 +286,10 @@ def test_optimize_rejects_bad_options() -> None:
         optimize_nurbs(true, pts, uv, max_iterations=0)
     with pytest.raises(ValidationError, match="min_weight"):
         optimize_nurbs(true, pts, uv, min_weight=-1.0)
+    with pytest.raises(ValidationError, match="max_weight"):
+        optimize_nurbs(true, pts, uv, max_weight=0.5)
+    with pytest.raises(ValidationError, match="point_margin"):
+        optimize_nurbs(true, pts, uv, point_margin=-1.0)
     exact = optimize_nurbs(true, pts, uv, max_iterations=3)
     assert exact.history[0] < 1e-20 and exact.n_iterations <= 3
 

@@ -58,6 +58,7 @@ __all__ = [
     "parameterize_plane",
     "project_points",
     "read_surface_json",
+    "sample_memory",
     "sample_mesh",
     "surface_from_dict",
     "surface_from_json",
@@ -211,20 +212,29 @@ def parameterize_grid(grid: Any, *, method: str = "chord") -> tuple[np.ndarray, 
     return along(G, "rows"), along(G.transpose(1, 0, 2), "columns")
 
 
-def parameterize_plane(points: Any) -> tuple[np.ndarray, np.ndarray]:
+def parameterize_plane(
+    points: Any, *, rectangle: str = "min_area"
+) -> tuple[np.ndarray, np.ndarray]:
     """Project points onto their least-squares plane and scale the in-plane coordinates to [0, 1].
 
     Args:
         points: (n, 3) float64, any length unit, n >= 3.
+        rectangle: how the in-plane axes are turned: ``"min_area"`` (default) along the
+            smallest rectangle around the projected points (rotating calipers over their convex
+            hull), so that a rectangular patch fills the parameter square; ``"pca"`` along the
+            principal axes.
 
     Returns:
         ``(uv, frame)``: (n, 2) float64 parameters in [0, 1]² and the (3, 3) float64 frame
-        (rows: in-plane axes e1, e2 and the plane normal; e1 along the largest spread).
+        (rows: in-plane axes e1, e2 and the plane normal; e1 along the larger spread or the
+        rectangle's longer side).
 
     Raises:
         TooFewPointsError: fewer than 3 points. DegenerateGeometryError: collinear points.
     """
     P = check_array(points, "points", shape=(None, 3), dtype=np.float64)
+    if rectangle not in ("min_area", "pca"):
+        raise ValidationError(f"`rectangle` must be 'min_area' or 'pca', got {rectangle!r}")
     if len(P) < 3:
         raise TooFewPointsError(f"a plane parameterisation needs 3 points, got {len(P)}")
     d = P - P.mean(axis=0)
@@ -237,8 +247,34 @@ def parameterize_plane(points: Any) -> tuple[np.ndarray, np.ndarray]:
             "the points are collinear: no plane to parameterise them over"
         )
     xy = np.einsum("ni,ji->nj", d, frame[:2], optimize=False)
+    if rectangle == "min_area":
+        angle = _min_area_angle(xy)
+        c, s = np.cos(angle), np.sin(angle)
+        frame[:2] = np.array([[c, s], [-s, c]]) @ frame[:2]
+        xy = np.einsum("ni,ji->nj", d, frame[:2], optimize=False)
+        if np.ptp(xy[:, 1]) > np.ptp(xy[:, 0]):  # e1 along the longer side, right-handed
+            frame[:2] = np.array([[0.0, 1.0], [-1.0, 0.0]]) @ frame[:2]
+            xy = np.einsum("ni,ji->nj", d, frame[:2], optimize=False)
     lo, hi = xy.min(axis=0), xy.max(axis=0)
     return (xy - lo) / (hi - lo), frame
+
+
+def _min_area_angle(xy: np.ndarray) -> float:
+    """Rotation (radians) of the smallest-area rectangle around 2D points: one of its sides
+    lies along an edge of their convex hull (Freeman & Shapira 1975)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except (QhullError, ValueError):  # (nearly) collinear in the plane: keep the PCA axes
+        return 0.0
+    edges = np.diff(np.vstack([hull, hull[:1]]), axis=0)
+    angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2))
+    c, s = np.cos(angles), np.sin(angles)
+    x = hull[:, 0, None] * c + hull[:, 1, None] * s  # (hull, angles)
+    y = -hull[:, 0, None] * s + hull[:, 1, None] * c
+    area = np.ptp(x, axis=0) * np.ptp(y, axis=0)
+    return float(angles[int(np.argmin(area))])
 
 
 def _span_basis(knots: np.ndarray, degree: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -578,34 +614,91 @@ def project_points(
 # --------------------------------------------------------------------------- sampling
 
 
-def sample_mesh(surface: NurbsSurface, nu: int = 50, nv: int = 50) -> Mesh:
+# Samples evaluated at a time: bounds the temporaries of the separable grid evaluation.
+SAMPLE_CHUNK = 65_536
+# Bytes a sample holds until the sampled mesh is written: vertex, normal, uv and index arrays
+# (about 130 B), two faces (48 B) and the writer's copies (about 100 B); measured 280 B.
+SAMPLE_BYTES = 320
+
+
+def sample_memory(nu: int, nv: int, n_control: tuple[int, int] = (8, 8)) -> int:
+    """Estimated peak bytes of :func:`sample_mesh` with ``nu x nv`` samples on a net of
+    ``n_control`` control points (and of writing the mesh)."""
+    nu, nv = int(nu), int(nv)
+    dense_bases = 16 * (nu * int(n_control[0]) + nv * int(n_control[1]))  # values, derivatives
+    nets = 64 * int(n_control[0]) * nv  # the two (control_u, nv, 4) partial products
+    return nu * nv * SAMPLE_BYTES + dense_bases + nets + SAMPLE_CHUNK * 200
+
+
+def sample_mesh(surface: NurbsSurface, nu: int = 50, nv: int = 50, *, cells: Any = None) -> Mesh:
     """Triangulate the surface on a regular ``nu x nv`` parameter grid.
 
     Args:
         surface: the surface. nu, nv: samples along u and v (each >= 2).
+        cells: optional (nu - 1, nv - 1) bool mask of the parameter cells to keep (a trimmed
+            surface: the faces of the other cells are dropped, and the vertices only they
+            used); None keeps all.
 
     Returns:
-        Mesh of ``nu * nv`` vertices (in ``surface.unit``) and ``2 (nu - 1)(nv - 1)`` faces,
-        oriented along ``S_u x S_v``; vertex normals from that cross product (zero where it
-        vanishes); vertex attribute ``uv`` ((n, 2) float64 parameters).
+        Mesh of ``nu * nv`` vertices (in ``surface.unit``) and ``2 (nu - 1)(nv - 1)`` faces
+        (fewer with ``cells``), oriented along ``S_u x S_v``; vertex normals from that cross
+        product (zero where it vanishes); vertex attribute ``uv`` ((n, 2) float64 parameters).
+        The grid is evaluated separably (``Bu Pw Bvᵀ``), ``SAMPLE_CHUNK`` samples at a time.
     """
     for name, value in (("nu", nu), ("nv", nv)):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 2:
             raise ValidationError(f"`{name}` must be an int >= 2, got {value!r}")
+    nu, nv = int(nu), int(nv)
+    keep = None
+    if cells is not None:
+        keep = check_array(cells, "cells", shape=(nu - 1, nv - 1), dtype=bool).ravel()
     dom = surface.domain
     u = np.linspace(dom[0, 0], dom[0, 1], nu)
     v = np.linspace(dom[1, 0], dom[1, 1], nv)
-    uu, vv = np.meshgrid(u, v, indexing="ij")
-    uv = np.column_stack([uu.ravel(), vv.ravel()])
-    S, Su, Sv = evaluate_derivatives(surface, uv)
-    nrm = np.cross(Su, Sv)
-    length = np.linalg.norm(nrm, axis=1, keepdims=True)
-    nrm = np.divide(nrm, length, out=np.zeros_like(nrm), where=length > 0)
     idx = np.arange(nu * nv).reshape(nu, nv)
     a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
     c, d = idx[:-1, 1:].ravel(), idx[1:, 1:].ravel()
+    if keep is not None:
+        a, b, c, d = a[keep], b[keep], c[keep], d[keep]
     faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([b, d, c])])
-    return Mesh(S, faces, vertex_normals=nrm, vertex_attributes={"uv": uv}, unit=surface.unit)
+    used = np.unique(faces) if keep is not None else np.arange(nu * nv)
+    if keep is not None:
+        remap = np.full(nu * nv, -1, dtype=np.int64)
+        remap[used] = np.arange(len(used))
+        faces = remap[faces]
+    uv = np.column_stack([u[used // nv], v[used % nv]])
+    S = np.empty((len(used), 3))
+    nrm = np.empty((len(used), 3))
+    # separable evaluation on the grid: H = Bu Pw Bv^T per homogeneous coordinate, by row chunks
+    Bu = basis_matrix(surface.knots_u, surface.degree_u, u).toarray()
+    dBu = basis_matrix(surface.knots_u, surface.degree_u, u, derivative=1).toarray()
+    Bv = basis_matrix(surface.knots_v, surface.degree_v, v).toarray()
+    dBv = basis_matrix(surface.knots_v, surface.degree_v, v, derivative=1).toarray()
+    Pw = surface.homogeneous().reshape(*surface.shape, 4)
+    PBv = np.einsum("abc,jb->ajc", Pw, Bv, optimize=False)  # (nu_ctrl, nv, 4)
+    PdBv = np.einsum("abc,jb->ajc", Pw, dBv, optimize=False)
+    rows = max(1, SAMPLE_CHUNK // nv)
+    for i0 in range(0, nu, rows):
+        lo, hi = np.searchsorted(used, [i0 * nv, min(nu, i0 + rows) * nv])
+        if hi == lo:
+            continue
+        sel = used[lo:hi] - i0 * nv
+        H = np.einsum("ia,ajc->ijc", Bu[i0 : i0 + rows], PBv, optimize=False).reshape(-1, 4)[sel]
+        Hu = np.einsum("ia,ajc->ijc", dBu[i0 : i0 + rows], PBv, optimize=False)
+        Hv = np.einsum("ia,ajc->ijc", Bu[i0 : i0 + rows], PdBv, optimize=False)
+        Hu, Hv = Hu.reshape(-1, 4)[sel], Hv.reshape(-1, 4)[sel]
+        W = H[:, 3:]
+        point = H[:, :3] / W
+        Su = (Hu[:, :3] - Hu[:, 3:] * point) / W
+        Sv = (Hv[:, :3] - Hv[:, 3:] * point) / W
+        cross = np.cross(Su, Sv)
+        length = np.linalg.norm(cross, axis=1, keepdims=True)
+        S[lo:hi] = point
+        nrm[lo:hi] = np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
+    return Mesh(
+        S, faces.astype(np.int64), vertex_normals=nrm, vertex_attributes={"uv": uv},
+        unit=surface.unit,
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------- JSON exchange
