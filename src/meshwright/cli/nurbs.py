@@ -24,7 +24,7 @@ METHOD = (
     "NURBS fit (least squares, then Levenberg-Marquardt over control points, weights and knots)"
 )
 
-app = typer.Typer(help=f"NURBS surfaces: {METHOD}; trimmed sampling.")
+app = typer.Typer(help=f"{METHOD}, sampled where the data supports it.")
 
 
 def _ints(text: str, option: str) -> tuple[int, int]:
@@ -229,7 +229,7 @@ def register(app: typer.Typer) -> None:
 
 @app.callback()
 def _nurbs() -> None:
-    """NURBS surfaces: least-squares fit, Levenberg-Marquardt refinement, trimmed sampling."""
+    """NURBS fit (least squares, then Levenberg-Marquardt), sampled where data supports it."""
 
 
 register(app)
