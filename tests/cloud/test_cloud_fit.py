@@ -1,4 +1,4 @@
-"""``meshwright cloud fit``: parameters, RMS and std devs in OUT.json and metrics.json."""
+"""``meshwright cloud fit``: parameters, RMS and std devs in OUT.json and OUT-stem.metrics.json."""
 
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ def test_fit_sphere_ransac_writes_json_and_metrics(sphere_file, tmp_path) -> Non
     assert 0 < data["parameters"]["std"]["radius"] < 1e-4
     assert data["rms"]["unit"] == "m" and data["rms"]["value"] == pytest.approx(1e-3, rel=0.2)
     assert 690 <= data["inliers"] <= 720
-    metrics = json.loads((out.parent / "metrics.json").read_text())
+    metrics = json.loads((out.parent / "sphere.metrics.json").read_text())
     assert metrics["fit"]["parameters"]["radius"] == data["parameters"]["radius"]
     assert f"radius: {data['parameters']['radius']:.6g} ± " in result.output
     assert result.output.rstrip().endswith(" m") and "RMS" in result.output

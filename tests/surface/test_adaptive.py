@@ -113,7 +113,7 @@ def test_iteration_limit_and_noise_report() -> None:
     _, stats = adaptive_mesh(noisy, max_deviation=0.05, plane="xy", initial_spacing=5.0)
     assert stats.converged and stats.rms_deviation < 0.02  # noise 0.01 mm; measured 0.013
     metrics = stats.as_metrics()
-    assert metrics["max_deviation"]["unit"] == "unit" and metrics["converged"] is True
+    assert metrics["max_deviation"]["unit"] == "" and metrics["converged"] is True  # no unit
     assert len(metrics["iterations"]) == len(stats.iterations)
 
 

@@ -14,6 +14,7 @@ from typing import Annotated
 import typer
 
 from meshwright.cli import common
+from meshwright.core import progress
 from meshwright.core.errors import DegenerateGeometryError, ValidationError
 
 
@@ -83,14 +84,15 @@ def remesh_command(
         option="--target-edge",
         limit_option="--max-faces",
     )
-    result = isotropic_remesh(
-        mesh,
-        target_edge=target_edge,
-        iterations=iterations,
-        feature_angle_deg=feature_angle,
-        max_surface_distance=max_surface_distance,
-        max_faces=max_faces,
-    )
+    with progress.status("isotropic remeshing"):
+        result = isotropic_remesh(
+            mesh,
+            target_edge=target_edge,
+            iterations=iterations,
+            feature_angle_deg=feature_angle,
+            max_surface_distance=max_surface_distance,
+            max_faces=max_faces,
+        )
     common.save_output(result.mesh, out, what="remeshed mesh")
     path = common.write_output_metrics(
         out, "remesh", result.to_metrics(), command_name="mesh remesh"

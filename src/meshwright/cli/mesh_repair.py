@@ -14,6 +14,7 @@ import typer
 
 from meshwright.cli import common
 from meshwright.cli.mesh_io import write_mesh_output
+from meshwright.core import progress
 from meshwright.core.errors import ValidationError
 
 _FIX_NAMES = (
@@ -80,12 +81,13 @@ def repair_command(
             merge_distance, "--merge-distance", mesh.vertices, unit, error_above_extent=True
         )
     before = mesh_quality(mesh)
-    result = repair_mesh(
-        mesh,
-        merge_distance=merge_distance,
-        min_component_faces=min_component_faces,
-        min_component_area=min_component_area,
-    )
+    with progress.status("repairing the mesh"):
+        result = repair_mesh(
+            mesh,
+            merge_distance=merge_distance,
+            min_component_faces=min_component_faces,
+            min_component_area=min_component_area,
+        )
     after = mesh_quality(result.mesh)
     if not after.is_manifold:
         common.check_failed(

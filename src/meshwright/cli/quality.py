@@ -15,6 +15,7 @@ import typer
 
 from meshwright.cli import common
 from meshwright.cli.mesh_io import load_mesh
+from meshwright.core import progress
 from meshwright.core.errors import FormatError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
@@ -112,9 +113,10 @@ def quality_command(
 
     mesh = load_mesh(mesh_path)
     ref = None if reference is None else _load_reference(reference)
-    report = mesh_quality(
-        mesh, angle_threshold=math.radians(angle_threshold), reference=ref, deviation_bins=bins
-    )
+    with progress.status("measuring mesh quality"):
+        report = mesh_quality(
+            mesh, angle_threshold=math.radians(angle_threshold), reference=ref, deviation_bins=bins
+        )
     metrics = {**common.command_record("quality"), "file": str(mesh_path), **report.to_metrics()}
     if reference is not None:
         metrics["reference"] = str(reference)

@@ -16,6 +16,7 @@ import numpy as np
 import typer
 
 from meshwright.cli import common
+from meshwright.core import progress
 from meshwright.core.errors import ValidationError
 
 _METHOD_HELP = (
@@ -88,13 +89,14 @@ def register(app: typer.Typer) -> None:
                 params,
                 option=option if mode == "3way" else f"{option} --mode {mode}",
             )
-        result = stereo_disparity(
-            left_img,
-            right_img,
-            params=params,
-            mode=mode,  # type: ignore[arg-type]
-            refine=None if no_refine else method,  # type: ignore[arg-type]
-        )
+        with progress.status("semi-global matching and refinement"):
+            result = stereo_disparity(
+                left_img,
+                right_img,
+                params=params,
+                mode=mode,  # type: ignore[arg-type]
+                refine=None if no_refine else method,  # type: ignore[arg-type]
+            )
         write_disparity_pfm(out, result.disparity)
         p = result.raw.params
         density = float(np.isfinite(result.disparity).mean())

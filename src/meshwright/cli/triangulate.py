@@ -17,6 +17,7 @@ import numpy as np
 import typer
 
 from meshwright.cli import common
+from meshwright.core import progress
 from meshwright.core.camera import Camera
 from meshwright.core.errors import FormatError
 from meshwright.core.pointcloud import PointCloud
@@ -123,15 +124,16 @@ def triangulate_command(
             f"names {len(missing)} camera(s) that {cameras} does not hold: {missing[:10]}",
             path=observations,
         )
-    result = intersect(
-        cams,
-        obs,
-        sigma_px=sigma_px,
-        min_angle_deg=min_angle,
-        min_rays=min_rays,
-        model=model,  # type: ignore[arg-type]
-        max_iter=max_iter,
-    )
+    with progress.status("forward intersection"):
+        result = intersect(
+            cams,
+            obs,
+            sigma_px=sigma_px,
+            min_angle_deg=min_angle,
+            min_rays=min_rays,
+            model=model,  # type: ignore[arg-type]
+            max_iter=max_iter,
+        )
     solved = np.flatnonzero(result.solved)
     attributes: dict[str, Any] = {
         "covariance": result.covariance[solved],
