@@ -318,3 +318,20 @@ def test_registry_save_and_load(tmp_path: Path) -> None:
     back = meshwright.io.load(tmp_path / "r.ply")
     np.testing.assert_array_equal(back.faces, _mesh().faces)
     assert [p.name for p in tmp_path.iterdir()] == ["r.ply"]  # no temporary file left behind
+
+
+def test_grid_shape_of_organised_data_survives_a_ply_round_trip(tmp_path: Path) -> None:
+    from meshwright.surface.grid_mesh import organised_grid_mesh
+
+    rng = np.random.default_rng(0)
+    grid = np.dstack([*np.meshgrid(np.arange(6.0), np.arange(4.0)), rng.normal(size=(4, 6))])
+    grid[1, 2] = np.nan  # a hole in the scan
+    mesh = organised_grid_mesh(grid)
+    path = tmp_path / "grid.ply"
+    meshwright.io.save(mesh, path)
+    back = meshwright.io.load(path)
+    assert tuple(back.meta["grid_shape"]) == (4, 6)
+    np.testing.assert_array_equal(
+        back.vertex_attributes["grid_index"], mesh.vertex_attributes["grid_index"]
+    )
+    assert tuple(back.to_pointcloud().meta["grid_shape"]) == (4, 6)

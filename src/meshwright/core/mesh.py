@@ -150,13 +150,14 @@ class Mesh:
         return self.replace(vertices=transform.apply(self.vertices), vertex_normals=normals)
 
     def to_pointcloud(self) -> PointCloud:
-        """The vertices as a point cloud (colours and normals kept)."""
+        """The vertices as a point cloud (colours, normals, attributes and meta kept)."""
         return PointCloud(
             self.vertices,
             self.vertex_colors,
             self.vertex_normals,
             dict(self.vertex_attributes),
             self.unit,
+            dict(self.meta),
         )
 
     def to_trimesh(self) -> trimesh.Trimesh:

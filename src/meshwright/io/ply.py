@@ -484,6 +484,9 @@ def _build(
         "comments": comments,
         "obj_info": list(header.obj_info),
     }
+    grid_shape = _parse_grid_shape(comments)
+    if grid_shape is not None:
+        meta["grid_shape"] = grid_shape
     ignored = [elt.name for elt, _ in elements if elt.name not in columns]
     if ignored:
         meta["ignored_elements"] = ignored
@@ -533,6 +536,29 @@ def _build(
         )
     except ValidationError as exc:
         raise FormatError(str(exc), path=path) from None
+
+
+def _grid_shape_of(meta: Any) -> tuple[int, int] | None:
+    """``meta["grid_shape"]`` as (rows, cols) when it is two positive integers, else None."""
+    shape = (meta or {}).get("grid_shape")
+    if shape is None:
+        return None
+    try:
+        h, w = (int(v) for v in shape)
+    except (TypeError, ValueError):
+        return None
+    return (h, w) if h > 0 and w > 0 else None
+
+
+def _parse_grid_shape(comments: Sequence[str]) -> tuple[int, int] | None:
+    text = _comment_value(comments, "grid_shape")
+    if text is None:
+        return None
+    try:
+        h, w = (int(v) for v in text.split())
+    except ValueError:
+        return None
+    return (h, w) if h > 0 and w > 0 else None
 
 
 def _comment_value(comments: Sequence[str], key: str) -> str | None:
@@ -716,7 +742,9 @@ def write_ply(
                 f"{obj.texture.shape[1]}x{obj.texture.shape[0]} texture was dropped (the UVs "
                 "are kept as face 'texcoord'); save as .obj or .glb to keep it"
             )
-    header = _header(elements, _FORMATS[bo] if binary else "ascii", obj.unit)
+    header = _header(
+        elements, _FORMATS[bo] if binary else "ascii", obj.unit, _grid_shape_of(obj.meta)
+    )
     with atomic_write(path, "wb") as fh:
         fh.write(header.encode("ascii"))
         for _, count, cols in elements:
@@ -789,10 +817,17 @@ def _ply_column(name: str, col: np.ndarray) -> tuple[str, np.ndarray]:
     raise ValidationError(f"attribute `{name}` has dtype {col.dtype}, which PLY cannot store")
 
 
-def _header(elements: list[tuple[str, int, list[_Col]]], fmt: str, unit: str | None) -> str:
+def _header(
+    elements: list[tuple[str, int, list[_Col]]],
+    fmt: str,
+    unit: str | None,
+    grid_shape: Sequence[int] | None = None,
+) -> str:
     lines = ["ply", f"format {fmt} 1.0", "comment written by meshwright"]
     if unit:
         lines.append(f"comment unit {unit}")
+    if grid_shape is not None:  # organised data: rows x columns of the scan grid
+        lines.append(f"comment grid_shape {int(grid_shape[0])} {int(grid_shape[1])}")
     for name, count, cols in elements:
         lines.append(f"element {name} {count}")
         for col in cols:
