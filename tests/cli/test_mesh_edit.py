@@ -112,7 +112,7 @@ def test_decimate(app: typer.Typer, noisy_sphere: Path, tmp_path: Path) -> None:
     assert "1280 -> " in text
     assert abs(load(out).n_faces - 300) <= 10
     m = _metrics(out)["decimate"]
-    assert m["n_faces_in"] == 1280 and m["deviation_max"] > 0
+    assert m["n_faces_in"] == 1280 and m["from_reference"]["max"] > 0 and m["hausdorff"] > 0
     _run(app, ["decimate", str(noisy_sphere), "--out", str(out), "--ratio", "0.5"])
     assert _metrics(out)["decimate"]["face_ratio"] == pytest.approx(0.5, abs=0.02)
 

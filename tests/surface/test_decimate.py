@@ -51,7 +51,11 @@ def test_ratio_keeps_the_sphere() -> None:
     normal_dot = np.einsum("ij,ij->i", out.vertex_normals, out.vertices)
     assert normal_dot.min() > 0.99
     summary = report.to_dict()
-    assert summary["n_faces_out"] == out.n_faces and summary["deviation_max"] > 0
+    assert (
+        summary["n_faces_out"] == out.n_faces
+        and summary["from_reference"]["max"] > 0
+        and summary["to_reference"]["max"] >= 0
+    )
 
 
 def test_target_faces_and_finer_means_closer() -> None:

@@ -75,7 +75,7 @@ def resample_command(
     typer.echo(
         f"resample: {stats.n_nodes} nodes, {stats.n_faces} faces, "
         f"{stats.n_rejected} of {stats.n_points} points rejected, "
-        f"deviation RMS {stats.deviation_rms:.4g} {cloud.unit or ''}".rstrip()
+        f"deviation RMS {common.length_text(stats.deviation_rms, common.unit_of(cloud))}"
     )
     write_mesh_output(mesh, out, "resample", {**stats.as_metrics(), "plane": plane})
 

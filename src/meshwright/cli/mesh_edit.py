@@ -191,8 +191,11 @@ def decimate_command(
         )
     unit = common.unit_of(mesh)
     typer.echo(
-        f"decimate: {report.n_faces_in} -> {report.n_faces_out} faces; deviation rms "
-        f"{common.length_text(report.deviation['rms'], unit)}, max (Hausdorff) "
+        f"decimate: {report.n_faces_in} -> {report.n_faces_out} faces; deviation from the "
+        f"input surface RMS {common.length_text(report.deviation_back['rms'], unit)} (max "
+        f"{common.length_text(report.deviation_back['max'], unit)}), of the input from the "
+        f"result RMS {common.length_text(report.deviation['rms'], unit)} (max "
+        f"{common.length_text(report.deviation['max'], unit)}); Hausdorff "
         f"{common.length_text(report.hausdorff, unit)}"
     )
     write_mesh_output(result, out, "decimate", {"unit": mesh.unit, **report.to_dict()})

@@ -56,16 +56,22 @@ class DecimationReport:
         return self.n_faces_out / self.n_faces_in
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary."""
+        """JSON-ready summary. The input mesh is the reference: ``to_reference`` are the
+        distances from the decimated vertices to the input surface, ``from_reference`` from
+        the input vertices to the decimated surface (RMS, mean, max each), ``hausdorff`` the
+        larger maximum."""
+
+        def stats(d: dict[str, float]) -> dict[str, float]:
+            return {k: d[k] for k in ("rms", "mean", "max")}
+
         return {
             "n_faces_in": self.n_faces_in,
             "n_faces_out": self.n_faces_out,
             "n_vertices_in": self.n_vertices_in,
             "n_vertices_out": self.n_vertices_out,
             "face_ratio": self.face_ratio,
-            "deviation_rms": self.deviation["rms"],
-            "deviation_mean": self.deviation["mean"],
-            "deviation_max": self.deviation["max"],
+            "to_reference": stats(self.deviation_back),
+            "from_reference": stats(self.deviation),
             "hausdorff": self.hausdorff,
         }
 
