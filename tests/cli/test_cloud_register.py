@@ -11,24 +11,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from meshwright.cli.app import main
 from meshwright.core.pointcloud import PointCloud
 from meshwright.core.transform import RigidTransform
 from meshwright.io import load, save
 from meshwright.io.poses import read_matrix_text, read_poses
+from tests.cli.runner import run
 
 R_PCL = np.array([[0.8806, 0.0365, -0.4724], [-0.0235, 0.9992, 0.0333], [0.4732, -0.0182, 0.8808]])
 T_PCL = np.array([0.0345, -0.0015, 0.0412])
-
-
-def run(capsys: pytest.CaptureFixture[str], *args: object) -> tuple[int, str, str]:
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def flat(text: str) -> str:

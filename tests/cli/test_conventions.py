@@ -11,21 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from meshwright.cli.app import main
 from meshwright.core.pointcloud import PointCloud
 from meshwright.io import load, save
 from meshwright.synth import default_scene
-
-
-def run(capsys: pytest.CaptureFixture[str], *args: object) -> tuple[int, str, str]:
-    """Run ``meshwright ARGS`` in this process; returns (exit code, stdout, stderr)."""
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
+from tests.cli.runner import run
 
 
 def lines(text: str) -> list[str]:

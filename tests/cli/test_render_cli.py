@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from meshwright.cli.app import main
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.io import save
@@ -18,17 +17,8 @@ from meshwright.io.depth import write_depth_image
 from meshwright.io.pfm import write_disparity_pfm
 from meshwright.report.images import colormap_table
 from meshwright.report.legend import UNASSIGNED_COLOR, category_colors
+from tests.cli.runner import run
 from tests.report.conftest import color_bar_column, has_text_right_of
-
-
-def run(capsys: pytest.CaptureFixture[str], *args: object) -> tuple[int, str, str]:
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def _png(path: Path) -> np.ndarray:

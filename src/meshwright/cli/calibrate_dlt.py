@@ -1,4 +1,4 @@
-"""``meshwright calibrate dlt``: cameras from 3D control points (seed 002's DLT + refinement).
+"""``meshwright calibrate dlt``: cameras from 3D control points (DLT + refinement).
 
 The command parses options, reads the control points and observations CSVs, calls
 :func:`meshwright.geometry.dlt_calibration.calibrate_dlt`, prints the summary (RMS per camera,

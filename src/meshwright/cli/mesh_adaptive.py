@@ -1,4 +1,4 @@
-"""``meshwright mesh resample|adaptive|nodal``: regular, adaptive and nodal grid meshes (seed 004).
+"""``meshwright mesh resample|adaptive|nodal``: regular, adaptive and nodal grid meshes.
 
 The commands parse options, call :func:`meshwright.surface.resample.resample_mesh`,
 :func:`meshwright.surface.adaptive.adaptive_mesh` and

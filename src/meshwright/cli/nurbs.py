@@ -1,4 +1,4 @@
-"""``meshwright nurbs fit``: NURBS surface fit of a grid mesh or a cloud (seed 004, section 4).
+"""``meshwright nurbs fit``: NURBS surface fit of a grid mesh or a cloud (laser-scanner paper).
 
 The command parses options, refuses sizes that would not fit in memory before reading
 anything, calls :func:`meshwright.surface.nurbs_fit.fit_nurbs`, writes ``DIR/surface.json``

@@ -1,4 +1,4 @@
-"""``meshwright stereo ...``: binocular stereo (seed 003): rectify, disparity, the pipeline."""
+"""``meshwright stereo ...``: binocular stereo: rectify, disparity, the pipeline."""
 
 from __future__ import annotations
 

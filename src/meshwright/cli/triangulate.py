@@ -1,4 +1,4 @@
-"""``meshwright triangulate``: forward ray intersection of observed image points (seed 000).
+"""``meshwright triangulate``: forward ray intersection of observed image points.
 
 The command reads a cameras file and an observations CSV, intersects every point with
 :func:`meshwright.geometry.intersection.intersect`, writes the solved points to a PLY that
