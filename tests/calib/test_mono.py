@@ -18,9 +18,9 @@ from meshwright.calib.mono import (
     calibrate_detections,
     coverage_grid,
     flags_value,
-    majority_image_size,
     parse_calibration_flags,
 )
+from meshwright.calib.selection import majority_image_size
 from meshwright.core import progress
 from meshwright.core.camera import Camera
 from meshwright.core.errors import (
@@ -30,24 +30,19 @@ from meshwright.core.errors import (
 )
 from meshwright.report.metrics import read_metrics, write_metrics
 from meshwright.synth import chessboard_views
-
-OPENCV_SET = "calibration/opencv_stereo_chessboard_9x6"
-OPENCV_IDS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14)
-BOARD_9x6 = CalibrationBoard((9, 6), 0.025)
+from tests.calib.opencv_boards import OPENCV_SET, BOARD_9x6, opencv_detections
 
 
 @pytest.fixture(scope="module")
 def opencv_left(data_dir: Path) -> tuple[PatternDetection, ...]:
     """Detections in OpenCV's 13 left images (0.1 s), shared by the tests of this module."""
-    paths = [data_dir / OPENCV_SET / f"left{i:02d}.jpg" for i in OPENCV_IDS]
-    return detect_patterns(paths, BOARD_9x6)
+    return opencv_detections(data_dir, "left")
 
 
 @pytest.fixture(scope="module")
 def opencv_left_window11(data_dir: Path) -> tuple[PatternDetection, ...]:
     """The same with OpenCV's sample settings: a fixed 11 px cornerSubPix half-window."""
-    paths = [data_dir / OPENCV_SET / f"left{i:02d}.jpg" for i in OPENCV_IDS]
-    return detect_patterns(paths, BOARD_9x6, subpix_window=11)
+    return opencv_detections(data_dir, "left", subpix_window=11)
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from meshwright.calib.board import CalibrationBoard, PatternDetection, detect_patterns
+from meshwright.calib.board import PatternDetection
 from meshwright.calib.stereo import (
     StereoCalibrationResult,
     calibrate_stereo,
@@ -27,19 +27,14 @@ from meshwright.synth import (
     default_stereo_rig,
     stereo_chessboard_views,
 )
-
-OPENCV_SET = "calibration/opencv_stereo_chessboard_9x6"
-OPENCV_IDS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14)
-BOARD = CalibrationBoard((9, 6), 0.025)
+from tests.calib.opencv_boards import OPENCV_SET, opencv_detections
+from tests.calib.opencv_boards import BOARD_9x6 as BOARD
 
 
 @pytest.fixture(scope="module")
 def opencv_pairs(data_dir: Path) -> tuple[tuple[PatternDetection, ...], ...]:
     """Detections in OpenCV's 13 stereo pairs (0.2 s), shared by this module."""
-    folder = data_dir / OPENCV_SET
-    left = detect_patterns([folder / f"left{i:02d}.jpg" for i in OPENCV_IDS], BOARD)
-    right = detect_patterns([folder / f"right{i:02d}.jpg" for i in OPENCV_IDS], BOARD)
-    return left, right
+    return opencv_detections(data_dir, "left"), opencv_detections(data_dir, "right")
 
 
 @pytest.fixture(scope="module")

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from meshwright.calib.board import CalibrationBoard, PatternDetection, detect_patterns
+from meshwright.calib.board import PatternDetection
 from meshwright.calib.mono import CalibrationResult, calibrate_detections
 from meshwright.calib.stereo import calibrate_stereo_detections
-from meshwright.report.calibration_report import (
+from meshwright.report.calibration_pictures import (
     _Frame,
     arrow_factor,
     bar_chart_image,
@@ -22,24 +22,21 @@ from meshwright.report.calibration_report import (
     nice_step,
     residual_vectors_image,
     ticks,
+)
+from meshwright.report.calibration_report import (
     write_calibration_report,
     write_stereo_calibration_report,
 )
 from meshwright.report.metrics import read_metrics
+from tests.calib.opencv_boards import BOARD_9x6 as BOARD
+from tests.calib.opencv_boards import opencv_detections
 
-OPENCV_SET = "calibration/opencv_stereo_chessboard_9x6"
-IDS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14)
-BOARD = CalibrationBoard((9, 6), 0.025)
 BLUE = (40, 110, 220)
 
 
 @pytest.fixture(scope="module")
 def detections(data_dir: Path) -> tuple[tuple[PatternDetection, ...], tuple[PatternDetection, ...]]:
-    folder = data_dir / OPENCV_SET
-    return (
-        detect_patterns([folder / f"left{i:02d}.jpg" for i in IDS], BOARD),
-        detect_patterns([folder / f"right{i:02d}.jpg" for i in IDS], BOARD),
-    )
+    return opencv_detections(data_dir, "left"), opencv_detections(data_dir, "right")
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,8 @@ What is ours (OpenCV leaves it to the caller):
 - Bad views are rejected automatically, each with its reason: the board was not found, or the
   view's RMS exceeds ``reject_factor`` x the median per-view RMS or an absolute ``max_rms``.
   The worst offending view is dropped and the camera recalibrated, one view at a time, until no
-  view offends; fewer than ``min_views`` usable views is an error.
+  view offends; fewer than ``min_views`` usable views is an error. These rules live in
+  :mod:`meshwright.calib.selection`, shared with the stereo calibration.
 - Residuals and per-view RMS are recomputed with :meth:`Camera.project` (the same model), so
   the result's numbers are the ones the rest of meshwright will see.
 - The OpenCV flags are named (``fix-aspect-ratio``, ``zero-tangent``, ...); the flags of
@@ -33,7 +34,6 @@ References: Z. Zhang, "A flexible new technique for camera calibration", IEEE TP
 from __future__ import annotations
 
 import math
-from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -42,10 +42,17 @@ import cv2
 import numpy as np
 
 from meshwright.calib.board import CalibrationBoard, PatternDetection, detect_patterns
+from meshwright.calib.selection import (
+    RejectedView,
+    drop_odd_sizes,
+    fit_rejecting_worst,
+    not_found_error,
+    rejected_listing,
+)
 from meshwright.core.camera import DISTORTION_NAMES, Camera
 from meshwright.core.checks import check_positive, frozen
 from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
-from meshwright.core.progress import status, warn
+from meshwright.core.progress import status
 from meshwright.core.transform import RigidTransform
 from meshwright.report.metrics import quantity
 
@@ -185,21 +192,6 @@ class CalibrationView:
     def max_error(self) -> float:
         """Largest residual length of the view, px."""
         return float(np.max(np.linalg.norm(self.residuals, axis=1)))
-
-
-@dataclass(frozen=True)
-class RejectedView:
-    """A view left out of a calibration, and why.
-
-    Attributes:
-        name: image name (``left | right`` names for stereo pairs).
-        reason: why (board not found, RMS above the limit, ...).
-        rms: its RMS when it was rejected, px; None if it never entered a calibration.
-    """
-
-    name: str
-    reason: str
-    rms: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -505,117 +497,6 @@ def _check_options(
     return tuple(names)
 
 
-def _size_text(size: tuple[int, int]) -> str:
-    return f"{size[0]}x{size[1]}"
-
-
-def majority_image_size(detections: Sequence[PatternDetection], label: str = "") -> tuple[int, int]:
-    """The (width, height) most of the images have (ties: the one more boards were found in).
-
-    Raises:
-        ValidationError: no size is shared by more images (or boards) than every other one,
-            so the odd ones cannot be told apart.
-    """
-    counts = Counter(d.image_size for d in detections)
-    found = Counter(d.image_size for d in detections if d.found)
-    ranked = sorted(counts, key=lambda size: (counts[size], found[size]), reverse=True)
-    if len(ranked) > 1 and (counts[ranked[0]], found[ranked[0]]) == (
-        counts[ranked[1]],
-        found[ranked[1]],
-    ):
-        listing = ", ".join(f"{_size_text(s)} ({counts[s]} images)" for s in ranked)
-        raise ValidationError(
-            f"{label}the calibration images have {len(ranked)} sizes and none is shared by "
-            f"most of them: {listing}; give the images of one camera at one resolution"
-        )
-    return ranked[0]
-
-
-def odd_size_text(odd: Sequence[PatternDetection]) -> str:
-    """``left.jpg 612x459`` listing of images (at most 12 named)."""
-    shown = ", ".join(f"{d.name} {_size_text(d.image_size)}" for d in odd[:12])
-    return shown + (f", ... ({len(odd)} in all)" if len(odd) > 12 else "")
-
-
-def drop_odd_sizes(
-    detections: Sequence[PatternDetection], *, strict: bool = False, label: str = ""
-) -> tuple[list[PatternDetection], tuple[int, int], tuple[RejectedView, ...]]:
-    """Leave out the images whose size differs from that of most images.
-
-    Args:
-        detections: one per image.
-        strict: refuse odd sizes (ValidationError) instead of skipping them.
-        label: prefix of messages (``"left camera: "``).
-
-    Returns:
-        (kept detections, their common (width, height), skipped images with the reason);
-        a warning names the skipped images.
-
-    Raises:
-        ValidationError: odd sizes with ``strict``, or no size shared by most images.
-    """
-    size = majority_image_size(detections, label)
-    odd = [d for d in detections if d.image_size != size]
-    if not odd:
-        return list(detections), size, ()
-    kept = [d for d in detections if d.image_size == size]
-    if strict:
-        raise ValidationError(
-            f"{label}all calibration images must have the same size, but {len(odd)} of "
-            f"{len(detections)} differ from the others' {_size_text(size)} px: "
-            f"{odd_size_text(odd)} (refused by --strict; without it they are skipped)"
-        )
-    warn(
-        f"{label}skipped {len(odd)} image(s) whose size differs from the other {len(kept)} "
-        f"images' {_size_text(size)} px: {odd_size_text(odd)}"
-    )
-    skipped = tuple(
-        RejectedView(
-            d.name,
-            f"image size {_size_text(d.image_size)} px differs from the other images' "
-            f"{_size_text(size)} px",
-        )
-        for d in odd
-    )
-    return kept, size, skipped
-
-
-def rejection_reason(
-    rms: np.ndarray, reject_factor: float | None, max_rms: float | None
-) -> tuple[int, str] | None:
-    """Index and reason of the worst view to reject, or None when every view passes.
-
-    A view is rejected when its RMS exceeds ``reject_factor`` x the median RMS, or
-    ``max_rms`` px.
-    """
-    worst = int(np.argmax(rms))
-    value = float(rms[worst])
-    median = float(np.median(rms))
-    if reject_factor is not None and value > reject_factor * median:
-        return worst, (f"RMS {value:.3f} px > {reject_factor:g} x median view RMS {median:.3f} px")
-    if max_rms is not None and value > max_rms:
-        return worst, f"RMS {value:.3f} px > max-rms {max_rms:g} px"
-    return None
-
-
-def not_found_error(
-    detections: Sequence[PatternDetection], board: CalibrationBoard, label: str = ""
-) -> TooFewPointsError:
-    """The error for a board found in no image, naming the images."""
-    names = [d.name for d in detections]
-    shown = ", ".join(names[:12]) + (f", ... ({len(names)} in all)" if len(names) > 12 else "")
-    hint = (
-        "check --pattern (inner corners COLSxROWS for a chessboard: a board of 10 x 7 squares "
-        "is 9x6) and --board"
-        if board.kind == "chessboard"
-        else "check --pattern (circles per row x per column) and --board"
-    )
-    return TooFewPointsError(
-        f"{label}the {board.kind} {board.pattern[0]}x{board.pattern[1]} was not found in any "
-        f"of the {len(names)} images: {shown}; {hint}"
-    )
-
-
 def calibrate_detections(
     detections: Sequence[PatternDetection],
     board: CalibrationBoard,
@@ -668,30 +549,32 @@ def calibrate_detections(
     if not used:
         raise not_found_error(dets, board, label)
     obj = np.asarray(board.object_points())
+
+    def fit_views(views: list[PatternDetection]) -> _Fit:
+        points = [d.points for d in views if d.points is not None]
+        return _fit_camera(
+            [obj] * len(views), points, size, flags=names, initial=initial, label=label
+        )
+
+    def too_few(kept: list[PatternDetection], dropped: list[RejectedView]) -> TooFewPointsError:
+        return TooFewPointsError(
+            f"{label}only {len(kept)} usable view(s) of {len(dets) + len(skipped)} "
+            f"({', '.join(d.name for d in kept) or 'none'}); calibration needs at least "
+            f"{min_views}" + rejected_listing([*rejected, *dropped, *skipped])
+        )
+
     with status(f"{label}calibrating the camera (Zhang's method) from {len(used)} views"):
-        while True:
-            if len(used) < min_views:
-                listing = "; ".join(f"{r.name}: {r.reason}" for r in (*rejected, *skipped))
-                raise TooFewPointsError(
-                    f"{label}only {len(used)} usable view(s) of {len(dets) + len(skipped)} "
-                    f"({', '.join(d.name for d in used) or 'none'}); calibration needs at least "
-                    f"{min_views}" + (f". Rejected: {listing}" if listing else "")
-                )
-            fit = _fit_camera(
-                [obj] * len(used),
-                [d.points for d in used if d.points is not None],
-                size,
-                flags=names,
-                initial=initial,
-                label=label,
-            )
-            verdict = rejection_reason(fit.per_view_rms, reject_factor, max_rms)
-            if verdict is None:
-                break
-            worst, reason = verdict
-            rms = float(fit.per_view_rms[worst])
-            rejected.append(RejectedView(used[worst].name, reason, rms))
-            del used[worst]
+        fit, used, dropped = fit_rejecting_worst(
+            used,
+            fit_views,
+            lambda f: f.per_view_rms,
+            name=lambda d: d.name,
+            reject_factor=reject_factor,
+            max_rms=max_rms,
+            min_views=min_views,
+            too_few=too_few,
+        )
+    rejected += dropped
     views = tuple(
         CalibrationView(
             name=d.name,

@@ -52,21 +52,27 @@ from meshwright.calib.board import (
 )
 from meshwright.calib.mono import (
     CalibrationResult,
-    RejectedView,
     _check_options,
     calibrate_detections,
+    coverage_grid,
     flags_value,
-    majority_image_size,
-    odd_size_text,
     parse_calibration_flags,
-    rejection_reason,
+)
+from meshwright.calib.selection import (
+    RejectedView,
+    drop_odd_pairs,
+    fit_rejecting_worst,
+    rejected_listing,
 )
 from meshwright.core.camera import Camera
 from meshwright.core.checks import frozen
 from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
-from meshwright.core.progress import status, warn
+from meshwright.core.progress import status
 from meshwright.core.transform import RigidTransform
 from meshwright.report.metrics import quantity
+
+_Pair = tuple[PatternDetection, PatternDetection]
+"""A left and a right detection of one board pose."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,6 +191,11 @@ class StereoCalibrationResult:
         return float(np.degrees(np.linalg.norm(cv2.Rodrigues(np.array(self.R))[0])))
 
     @property
+    def rotation_vector(self) -> np.ndarray:
+        """(3,) rotation vector of R, rad (the parameters of ``rotation_std``)."""
+        return cv2.Rodrigues(np.asarray(self.R))[0].ravel()
+
+    @property
     def rotation_std(self) -> np.ndarray:
         """(3,) standard deviations of the rotation vector of R, rad."""
         return np.sqrt(np.clip(np.diag(self.covariance)[:3], 0.0, None))
@@ -198,6 +209,18 @@ class StereoCalibrationResult:
     def per_pair_rms(self) -> np.ndarray:
         """(n_pairs,) float64 RMS of each used pair over both cameras, px."""
         return np.array([p.rms for p in self.pairs], dtype=np.float64)
+
+    def image_points(self, side: str) -> list[np.ndarray]:
+        """(n, 2) detected points, px, of each used pair in the ``"left"`` or ``"right"``
+        camera's image ((0, 2) where not given)."""
+        found = [p.points_left if side == "left" else p.points_right for p in self.pairs]
+        return [np.zeros((0, 2)) if p is None else p for p in found]
+
+    def coverage(self, side: str) -> np.ndarray:
+        """(rows, cols) bool cells of :data:`meshwright.calib.mono.COVERAGE_GRID` holding a
+        corner of a used pair in the ``"left"`` or ``"right"`` camera's images."""
+        cam = self.left_camera if side == "left" else self.right_camera
+        return coverage_grid(self.image_points(side), (cam.width, cam.height))
 
     def metrics(self) -> dict[str, Any]:
         """The rig's numbers for ``metrics.json``: both cameras and the stereo block."""
@@ -514,7 +537,7 @@ def calibrate_stereo_detections(
         )
     if not lefts:
         raise ValidationError("no stereo image pairs given")
-    lefts, rights, size, skipped = _drop_odd_pairs(lefts, rights, strict)
+    lefts, rights, size, skipped = drop_odd_pairs(lefts, rights, strict)
     mono_flags = tuple(f for f in names if f != "same-focal-length")
     mono_l, mono_r = (
         calibrate_detections(
@@ -532,7 +555,7 @@ def calibrate_stereo_detections(
     rejected: list[RejectedView] = []
     bad_l = {r.name: r.reason for r in mono_l.rejected}
     bad_r = {r.name: r.reason for r in mono_r.rejected}
-    candidates: list[tuple[PatternDetection, PatternDetection]] = []
+    candidates: list[_Pair] = []
     for dl, dr in zip(lefts, rights, strict=True):
         why = [f"left: {bad_l[dl.name]}"] if dl.name in bad_l else []
         why += [f"right: {bad_r[dr.name]}"] if dr.name in bad_r else []
@@ -546,33 +569,31 @@ def calibrate_stereo_detections(
     if not refine_intrinsics:
         value &= ~cv2.CALIB_FIX_ASPECT_RATIO & ~cv2.CALIB_FIX_PRINCIPAL_POINT
     obj = np.asarray(board.object_points())
+
+    def fit_pairs(kept: list[_Pair]) -> _StereoFit:
+        points_l = [np.asarray(dl.points) for dl, _ in kept]
+        points_r = [np.asarray(dr.points) for _, dr in kept]
+        return _stereo_fit(obj, points_l, points_r, mono_l.camera, mono_r.camera, size, value)
+
+    def too_few(kept: list[_Pair], dropped: list[RejectedView]) -> TooFewPointsError:
+        return TooFewPointsError(
+            f"only {len(kept)} usable stereo pair(s) of {len(lefts) + len(skipped)}; stereo "
+            f"calibration needs at least {min_views}"
+            + rejected_listing([*rejected, *dropped, *skipped])
+        )
+
     with status(f"stereo calibration (R, T) from {len(candidates)} pairs"):
-        while True:
-            if len(candidates) < min_views:
-                listing = "; ".join(f"{r.name}: {r.reason}" for r in (*rejected, *skipped))
-                raise TooFewPointsError(
-                    f"only {len(candidates)} usable stereo pair(s) of "
-                    f"{len(lefts) + len(skipped)}; stereo calibration needs at least "
-                    f"{min_views}" + (f". Rejected: {listing}" if listing else "")
-                )
-            fit = _stereo_fit(
-                obj,
-                [np.asarray(dl.points) for dl, _ in candidates],
-                [np.asarray(dr.points) for _, dr in candidates],
-                mono_l.camera,
-                mono_r.camera,
-                size,
-                value,
-            )
-            verdict = rejection_reason(fit.per_pair[:, 2], reject_factor, max_rms)
-            if verdict is None:
-                break
-            worst, reason = verdict
-            dl, dr = candidates[worst]
-            rejected.append(
-                RejectedView(f"{dl.name} | {dr.name}", reason, float(fit.per_pair[worst, 2]))
-            )
-            del candidates[worst]
+        fit, candidates, dropped = fit_rejecting_worst(
+            candidates,
+            fit_pairs,
+            lambda f: f.per_pair[:, 2],
+            name=lambda pair: f"{pair[0].name} | {pair[1].name}",
+            reject_factor=reject_factor,
+            max_rms=max_rms,
+            min_views=min_views,
+            too_few=too_few,
+        )
+    rejected += dropped
     mono_rms = max(mono_l.rms, mono_r.rms)
     if fit.rms > _MAX_RMS_RATIO * mono_rms:
         raise DegenerateGeometryError(
@@ -633,62 +654,6 @@ def calibrate_stereo_detections(
         renumbered=renumbered,
         skipped=skipped,
     )
-
-
-def _drop_odd_pairs(
-    lefts: list[PatternDetection], rights: list[PatternDetection], strict: bool
-) -> tuple[
-    list[PatternDetection], list[PatternDetection], tuple[int, int], tuple[RejectedView, ...]
-]:
-    """Drop the pairs where either image's size differs from most of its camera's images.
-
-    Returns:
-        (kept left, kept right, the common (width, height), the dropped pairs with reasons);
-        a warning names the dropped pairs.
-
-    Raises:
-        ValidationError: the cameras' common sizes differ, or odd sizes with ``strict``.
-    """
-    size = majority_image_size(lefts, "left camera: ")
-    size_r = majority_image_size(rights, "right camera: ")
-    if size_r != size:
-        raise ValidationError(
-            f"left and right images differ in size: {size[0]}x{size[1]} and "
-            f"{size_r[0]}x{size_r[1]} px"
-        )
-    odd = [d for d in (*lefts, *rights) if d.image_size != size]
-    if not odd:
-        return lefts, rights, size, ()
-    if strict:
-        raise ValidationError(
-            f"all calibration images must have the same size, but {len(odd)} of "
-            f"{len(lefts) + len(rights)} differ from the others' {size[0]}x{size[1]} px: "
-            f"{odd_size_text(odd)} (refused by --strict; without it their pairs are skipped)"
-        )
-    kept_l: list[PatternDetection] = []
-    kept_r: list[PatternDetection] = []
-    skipped: list[RejectedView] = []
-    for dl, dr in zip(lefts, rights, strict=True):
-        bad = [d for d in (dl, dr) if d.image_size != size]
-        if bad:
-            what = " and ".join(f"{d.name} is {d.image_size[0]}x{d.image_size[1]} px" for d in bad)
-            skipped.append(
-                RejectedView(
-                    f"{dl.name} | {dr.name}",
-                    f"{what}, the other images {size[0]}x{size[1]} px",
-                )
-            )
-        else:
-            kept_l.append(dl)
-            kept_r.append(dr)
-    warn(
-        f"skipped {len(skipped)} stereo pair(s) with an image whose size differs from the "
-        f"other images' {size[0]}x{size[1]} px: "
-        + "; ".join(r.name for r in skipped[:12])
-        + (f"; ... ({len(skipped)} in all)" if len(skipped) > 12 else "")
-        + f" ({odd_size_text(odd)})"
-    )
-    return kept_l, kept_r, size, tuple(skipped)
 
 
 _MAX_RMS_RATIO = 4.0

@@ -12,8 +12,9 @@ options take one value each, so these two are read from the command's remaining 
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -22,6 +23,11 @@ from meshwright.core import progress
 from meshwright.core.atomic import check_writable_folder
 from meshwright.core.errors import ValidationError
 from meshwright.report.metrics import quantity
+
+if TYPE_CHECKING:
+    from meshwright.calib.mono import CalibrationResult
+    from meshwright.calib.stereo import StereoCalibrationResult
+    from meshwright.core.camera import Camera
 
 _PATTERN_HELP = (
     "Board size COLSxROWS: inner corners of a chessboard (10 x 7 squares = 9x6), or circles "
@@ -77,17 +83,102 @@ def _factor(value: float) -> float | None:
     return None if value == 0 else value
 
 
-def _write_metrics(out: Path, metrics: dict[str, object], name: str, report: Path | None) -> Path:
+def write_command_metrics(
+    out: Path, name: str, sections: Mapping[str, Any], report: Path | None
+) -> Path:
+    """Write ``OUT-stem.metrics.json``: the command record, ``sections`` and the report page.
+
+    Returns:
+        the metrics path.
+    """
     from meshwright.report.metrics import write_metrics
 
     extra: dict[str, Any] = {"report": str(report / "report.html")} if report else {}
-    record = common.command_record(name, calibration=metrics, **extra)
+    record = common.command_record(name, **sections, **extra)
     return write_metrics(record, common.metrics_path_for(out))
 
 
-def _wrote(out: Path, metrics: Path, report: Path | None) -> str:
+def write_report(
+    folder: Path | None, write: Callable[..., Path], *args: Any, **options: Any
+) -> Path | None:
+    """The calibration report, under a spinner: ``write(*args, folder, **options)`` with the
+    command line and the run's warnings; None without a report folder (``--no-report``).
+
+    Returns:
+        the path of ``report.html``, or None.
+    """
+    if folder is None:
+        return None
+    with progress.status("writing the calibration report"):
+        return write(
+            *args,
+            folder,
+            command=command_line(),
+            warnings=progress.collected_warnings(),
+            **options,
+        )
+
+
+def wrote(out: Path, metrics: Path, report: Path | None) -> str:
+    """The closing line: the files written."""
     text = f"wrote {out} and {metrics}"
     return text + (f"; report: {report}" if report is not None else "")
+
+
+def _board_config(
+    pattern: str,
+    square: float,
+    board: str,
+    flags: Sequence[str],
+    reject_factor: float,
+    max_rms: float | None,
+) -> dict[str, Any]:
+    """The board and rejection options for the report's config."""
+    return {
+        "pattern": pattern,
+        "square": quantity(square, "m"),
+        "board": board,
+        "flags": list(flags),
+        "reject_factor": _factor(reject_factor),
+        "max_rms": None if max_rms is None else quantity(max_rms, "px"),
+    }
+
+
+def _board_outputs(
+    name: str,
+    result: CalibrationResult | StereoCalibrationResult,
+    cameras: Camera | Sequence[Camera],
+    out: Path,
+    folder: Path | None,
+    write: Callable[..., Path],
+    *,
+    config: dict[str, Any],
+    inputs: dict[str, Any],
+    reject_factor: float,
+    max_rms: float | None,
+) -> None:
+    """Write a board calibration's cameras file (metres), its metrics and its report (the
+    ``write`` function), then print the summary and the files written."""
+    from meshwright.io.cameras import write_cameras
+
+    write_cameras(cameras, out, unit="m")
+    metrics = write_command_metrics(out, name, {"calibration": result.metrics()}, folder)
+    page = write_report(
+        folder,
+        write,
+        result,
+        config=config,
+        inputs={
+            **inputs,
+            "board": result.board.describe(),
+            "cameras file": str(out),
+            "metrics file": str(metrics),
+        },
+        reject_factor=_factor(reject_factor),
+        max_rms=max_rms,
+    )
+    typer.echo(result.summary())
+    typer.echo(wrote(out, metrics, page))
 
 
 def split_left_right(args: list[str]) -> tuple[list[str], list[str]]:
@@ -158,7 +249,7 @@ def register(app: typer.Typer) -> None:
         calibration report.
         """
         from meshwright.calib.mono import calibrate_camera
-        from meshwright.io.cameras import read_cameras, write_cameras
+        from meshwright.io.cameras import read_cameras
         from meshwright.report.calibration_report import write_calibration_report
 
         folder = report_folder(out, report, no_report)
@@ -182,40 +273,25 @@ def register(app: typer.Typer) -> None:
             initial=start,
             strict=common.STATE.strict,
         )
-        write_cameras(result.camera, out, unit="m")
-        metrics = _write_metrics(out, result.metrics(), "calibrate chessboard", folder)
-        page = None
-        if folder is not None:
-            with progress.status("writing the calibration report"):
-                page = write_calibration_report(
-                    result,
-                    folder,
-                    config={
-                        "images": [str(p) for p in images],
-                        "pattern": pattern,
-                        "square": quantity(square, "m"),
-                        "board": board,
-                        "flags": list(result.flags),
-                        "reject_factor": _factor(reject_factor),
-                        "max_rms": None if max_rms is None else quantity(max_rms, "px"),
-                        "detector": detector,
-                        "subpix_window": subpix_window,
-                        "initial": None if initial is None else str(initial),
-                        "strict": common.STATE.strict,
-                    },
-                    command=command_line(),
-                    inputs={
-                        "images": len(images),
-                        "board": result.board.describe(),
-                        "cameras file": str(out),
-                        "metrics file": str(metrics),
-                    },
-                    warnings=progress.collected_warnings(),
-                    reject_factor=_factor(reject_factor),
-                    max_rms=max_rms,
-                )
-        typer.echo(result.summary())
-        typer.echo(_wrote(out, metrics, page))
+        _board_outputs(
+            "calibrate chessboard",
+            result,
+            result.camera,
+            out,
+            folder,
+            write_calibration_report,
+            config={
+                "images": [str(p) for p in images],
+                **_board_config(pattern, square, board, result.flags, reject_factor, max_rms),
+                "detector": detector,
+                "subpix_window": subpix_window,
+                "initial": None if initial is None else str(initial),
+                "strict": common.STATE.strict,
+            },
+            inputs={"images": len(images)},
+            reject_factor=reject_factor,
+            max_rms=max_rms,
+        )
 
     @common.command(
         app,
@@ -259,7 +335,6 @@ def register(app: typer.Typer) -> None:
         and the calibration report.
         """
         from meshwright.calib.stereo import calibrate_stereo
-        from meshwright.io.cameras import write_cameras
         from meshwright.report.calibration_report import write_stereo_calibration_report
 
         folder = report_folder(out, report, no_report)
@@ -283,38 +358,23 @@ def register(app: typer.Typer) -> None:
             subpix_window=subpix_window,
             strict=common.STATE.strict,
         )
-        write_cameras(list(result.cameras), out, unit="m")
-        metrics = _write_metrics(out, result.metrics(), "calibrate stereo", folder)
-        page = None
-        if folder is not None:
-            with progress.status("writing the calibration report"):
-                page = write_stereo_calibration_report(
-                    result,
-                    folder,
-                    config={
-                        "left": left,
-                        "right": right,
-                        "pattern": pattern,
-                        "square": quantity(square, "m"),
-                        "board": board,
-                        "flags": list(result.flags),
-                        "reject_factor": _factor(reject_factor),
-                        "max_rms": None if max_rms is None else quantity(max_rms, "px"),
-                        "refine_intrinsics": refine_intrinsics,
-                        "detector": detector,
-                        "subpix_window": subpix_window,
-                        "strict": common.STATE.strict,
-                    },
-                    command=command_line(),
-                    inputs={
-                        "pairs": len(left),
-                        "board": result.board.describe(),
-                        "cameras file": str(out),
-                        "metrics file": str(metrics),
-                    },
-                    warnings=progress.collected_warnings(),
-                    reject_factor=_factor(reject_factor),
-                    max_rms=max_rms,
-                )
-        typer.echo(result.summary())
-        typer.echo(_wrote(out, metrics, page))
+        _board_outputs(
+            "calibrate stereo",
+            result,
+            list(result.cameras),
+            out,
+            folder,
+            write_stereo_calibration_report,
+            config={
+                "left": left,
+                "right": right,
+                **_board_config(pattern, square, board, result.flags, reject_factor, max_rms),
+                "refine_intrinsics": refine_intrinsics,
+                "detector": detector,
+                "subpix_window": subpix_window,
+                "strict": common.STATE.strict,
+            },
+            inputs={"pairs": len(left)},
+            reject_factor=reject_factor,
+            max_rms=max_rms,
+        )

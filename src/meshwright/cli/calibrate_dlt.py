@@ -19,10 +19,11 @@ from meshwright.cli import common
 from meshwright.cli.calibrate_board import (
     NOREPORT_HELP,
     REPORT_HELP,
-    command_line,
     report_folder,
+    write_command_metrics,
+    write_report,
+    wrote,
 )
-from meshwright.core import progress
 from meshwright.core.errors import FormatError, ValidationError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".ppm", ".pgm")
@@ -229,7 +230,6 @@ def register(app: typer.Typer) -> None:
         from meshwright.io.cameras import write_cameras
         from meshwright.io.observations import read_control_points, read_observations
         from meshwright.report.calibration_report import write_dlt_report
-        from meshwright.report.metrics import write_metrics
 
         folder = report_folder(out, report, no_report)
 
@@ -261,42 +261,34 @@ def register(app: typer.Typer) -> None:
         )
         unit = ctrl.unit or common.STATE.unit
         write_cameras(result.camera_list(), out, unit=unit)
-        extra = {"report": str(folder / "report.html")} if folder is not None else {}
-        metrics_path = write_metrics(
-            {**common.command_record("calibrate dlt", **extra), **_metrics(result, unit)},
-            common.metrics_path_for(out),
+        metrics_path = write_command_metrics(out, "calibrate dlt", _metrics(result, unit), folder)
+        page = write_report(
+            folder,
+            write_dlt_report,
+            result,
+            obs,
+            unit=unit,
+            config={
+                "control": str(control),
+                "observations": str(observations),
+                "image_size": image_size,
+                "images": None if images is None else str(images),
+                "iterate": iterate,
+                "refine": refine,
+                "tol": tol,
+                "distortion": list(_distortion(distortion)),
+                "shared_intrinsics": shared_intrinsics,
+                "solver": solver,
+                "datum": datum,
+            },
+            inputs={
+                "control points": str(control),
+                "observations": str(observations),
+                "unit": unit or "(not stated)",
+                "cameras file": str(out),
+                "metrics file": str(metrics_path),
+            },
         )
-        page = None
-        if folder is not None:
-            with progress.status("writing the calibration report"):
-                page = write_dlt_report(
-                    result,
-                    obs,
-                    folder,
-                    unit=unit,
-                    config={
-                        "control": str(control),
-                        "observations": str(observations),
-                        "image_size": image_size,
-                        "images": None if images is None else str(images),
-                        "iterate": iterate,
-                        "refine": refine,
-                        "tol": tol,
-                        "distortion": list(_distortion(distortion)),
-                        "shared_intrinsics": shared_intrinsics,
-                        "solver": solver,
-                        "datum": datum,
-                    },
-                    command=command_line(),
-                    inputs={
-                        "control points": str(control),
-                        "observations": str(observations),
-                        "unit": unit or "(not stated)",
-                        "cameras file": str(out),
-                        "metrics file": str(metrics_path),
-                    },
-                    warnings=progress.collected_warnings(),
-                )
         typer.echo(
             f"DLT calibration of {len(result.cameras)} images from {len(result.points)} "
             f"control points ({'refined' if refine else 'linear'}):"
@@ -323,6 +315,4 @@ def register(app: typer.Typer) -> None:
                 f"  ignored {len(result.ignored_points)} observed points that are not control "
                 f"points: {', '.join(result.ignored_points[:5])}"
             )
-        typer.echo(
-            f"wrote {out} and {metrics_path}" + (f"; report: {page}" if page is not None else "")
-        )
+        typer.echo(wrote(out, metrics_path, page))
