@@ -250,22 +250,11 @@ def write_off(obj: Mesh | PointCloud, path: str | os.PathLike[str]) -> None:
     Raises:
         ValidationError: not a Mesh or PointCloud.
     """
-    if isinstance(obj, PointCloud):
-        vertices, faces, colors, normals = (
-            obj.points,
-            np.zeros((0, 3), np.int64),
-            obj.colors,
-            obj.normals,
-        )
-    elif isinstance(obj, Mesh):
-        vertices, faces, colors, normals = (
-            obj.vertices,
-            obj.faces,
-            obj.vertex_colors,
-            obj.vertex_normals,
-        )
-    else:
+    if not isinstance(obj, Mesh | PointCloud):
         raise ValidationError(f"`obj` must be a Mesh or PointCloud, got {type(obj).__name__}")
+    cloud = obj.to_pointcloud() if isinstance(obj, Mesh) else obj  # the vertex fields
+    vertices, colors, normals = cloud.points, cloud.colors, cloud.normals
+    faces = obj.faces if isinstance(obj, Mesh) else np.zeros((0, 3), np.int64)
     keyword = ("C" if colors is not None else "") + ("N" if normals is not None else "") + "OFF"
     columns = [[format_float(v) for v in col] for col in vertices.T.tolist()]
     if normals is not None:

@@ -424,6 +424,14 @@ def _quoted(text: str) -> str:
     return '"' + text.replace('"', "'") + '"'
 
 
+def _matrix_fields(value: np.ndarray, sep: str) -> list[tuple[str, str]]:
+    """An ``opencv-matrix``'s fields as text: rows, cols, dt (always ``d``) and the data, its
+    numbers joined by ``sep``."""
+    arr = np.atleast_2d(np.asarray(value, dtype=np.float64))
+    data = sep.join(_number(v) for v in arr.ravel().tolist())
+    return [("rows", str(arr.shape[0])), ("cols", str(arr.shape[1])), ("dt", "d"), ("data", data)]
+
+
 def format_storage(doc: Mapping[str, Any], kind: str = "yaml") -> str:
     """FileStorage text (``"yaml"`` or ``"xml"``) for a map of str, int, float, (n, m) float
     arrays (written as ``opencv-matrix``), lists of those and nested maps."""
@@ -442,14 +450,11 @@ def format_storage(doc: Mapping[str, Any], kind: str = "yaml") -> str:
 def _yaml_lines(key: str, value: Any, pad: str) -> list[str]:
     head = f"{pad}{key}:" if key else f"{pad}-"
     if isinstance(value, np.ndarray):
-        arr = np.atleast_2d(np.asarray(value, dtype=np.float64))
-        data = ", ".join(_number(v) for v in arr.ravel().tolist())
+        *fields, data = _matrix_fields(value, ", ")
         return [
             f"{head} !!opencv-matrix",
-            f"{pad}   rows: {arr.shape[0]}",
-            f"{pad}   cols: {arr.shape[1]}",
-            f"{pad}   dt: d",
-            f"{pad}   data: [ {data} ]",
+            *(f"{pad}   {name}: {text}" for name, text in fields),
+            f"{pad}   data: [ {data[1]} ]",
         ]
     if isinstance(value, Mapping):
         out = [head]
@@ -471,14 +476,11 @@ def _yaml_lines(key: str, value: Any, pad: str) -> list[str]:
 def _xml_lines(key: str, value: Any, pad: str) -> list[str]:
     tag = key or "_"
     if isinstance(value, np.ndarray):
-        arr = np.atleast_2d(np.asarray(value, dtype=np.float64))
-        data = " ".join(_number(v) for v in arr.ravel().tolist())
+        *fields, data = _matrix_fields(value, " ")
         return [
             f'{pad}<{tag} type_id="opencv-matrix">',
-            f"{pad}  <rows>{arr.shape[0]}</rows>",
-            f"{pad}  <cols>{arr.shape[1]}</cols>",
-            f"{pad}  <dt>d</dt>",
-            f"{pad}  <data>{data}</data></{tag}>",
+            *(f"{pad}  <{name}>{text}</{name}>" for name, text in fields),
+            f"{pad}  <data>{data[1]}</data></{tag}>",
         ]
     if isinstance(value, Mapping):
         out = [f"{pad}<{tag}>"]

@@ -31,6 +31,10 @@ plyfile parses and validates the header (its type names and rules). Hand-written
 - the body writer: plyfile writes list properties row by row (and each ASCII row with its own
   ``savetxt`` call); here each element is one structured array.
 
+This module parses the header and maps the columns to a PointCloud or Mesh; the element body
+readers are in :mod:`meshwright.io._ply_body`, the writer in :mod:`meshwright.io._ply_write`
+(:func:`write_ply` is re-exported here).
+
 Integer attributes wider than 32 bits are stored as ``int``/``uint`` when their values fit, else
 as ``double`` (exact to 2^53); attributes with more than one value per point, other than
 ``covariance``, are stored as columns ``name_0``, ``name_1``, ... and read back as such.
@@ -41,68 +45,42 @@ from __future__ import annotations
 import io
 import os
 import re
-import struct
 from collections.abc import Sequence
-from dataclasses import dataclass
-from itertools import chain
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import plyfile
 
-from meshwright.core import progress
-from meshwright.core.atomic import atomic_write
 from meshwright.core.errors import FormatError, ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.io._files import read_bytes
 from meshwright.io._images import read_texture
+from meshwright.io._ply_body import (
+    _FACE_ELEMENTS,
+    _check_sizes,
+    _Columns,
+    _List,
+    _read_ascii,
+    _read_binary,
+)
+from meshwright.io._ply_body import _fixed_rows as _fixed_rows  # re-exported (range_grid)
+from meshwright.io._ply_body import _parse_ascii_element as _parse_ascii_element
+from meshwright.io._ply_body import _variable_rows as _variable_rows
+from meshwright.io._ply_write import _COV_INDEX, _COV_NAMES, _FORMATS, write_ply
 from meshwright.io._polygons import fan_triangulate, strips_to_triangles
-from meshwright.io._textlines import cut_note, dropped_cut_note, unterminated_tail
 
 __all__ = ["read_ply", "write_ply"]
 
-_FORMATS = {
-    "ascii": "ascii",
-    "<": "binary_little_endian",
-    ">": "binary_big_endian",
-}
-_PLY_TYPE = {
-    "i1": "char",
-    "u1": "uchar",
-    "i2": "short",
-    "u2": "ushort",
-    "i4": "int",
-    "u4": "uint",
-    "f4": "float",
-    "f8": "double",
-}
 _COLOR_NAMES = (
     ("red", "green", "blue"),
     ("r", "g", "b"),
     ("diffuse_red", "diffuse_green", "diffuse_blue"),
 )
 _NORMAL_NAMES = (("nx", "ny", "nz"), ("normal_x", "normal_y", "normal_z"))
-_COV_NAMES = ("cov_xx", "cov_xy", "cov_xz", "cov_yy", "cov_yz", "cov_zz")
-_COV_INDEX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-_FACE_ELEMENTS = ("face", "tristrips")
 _INDEX_NAMES = ("vertex_indices", "vertex_index")
 _HEADER_END = re.compile(rb"(?:\r\n|\r|\n)end_header[ \t]*(?:\r\n|\n|\r)")
-
-
-@dataclass(frozen=True)
-class _List:
-    """A list property: per-row lengths (r,) int64 and all rows' values back to back."""
-
-    lengths: np.ndarray
-    values: np.ndarray
-
-
-_Columns = dict[str, "np.ndarray | _List"]
-
-
-# ----------------------------------------------------------------------------- reading
 
 
 def read_ply(path: str | os.PathLike[str]) -> PointCloud | Mesh:
@@ -178,284 +156,6 @@ def _parse_header(
     fmt = "ascii" if header.text else header.byte_order  # "<" or ">" for binary
     elements = list(zip(header.elements, counts, strict=True))
     return header, fmt, elements, end.end()
-
-
-def _check_sizes(
-    fmt: str, elements: list[tuple[plyfile.PlyElement, int]], body: bytes, path: Path
-) -> None:
-    """Refuse counts the body cannot hold (a row is at least one line, or its fixed bytes plus
-    its list lengths), before any array of that size is made."""
-    available = body.count(b"\n") + 1 if fmt == "ascii" else len(body)
-    needed = 0
-    for elt, count in elements:
-        row = 1 if fmt == "ascii" else 0
-        if fmt != "ascii":
-            for p in elt.properties:
-                lists = isinstance(p, plyfile.PlyListProperty)
-                row += np.dtype(p.len_dtype if lists else p.val_dtype).itemsize
-        needed += row * count
-        if needed > available:
-            unit = "lines" if fmt == "ascii" else "bytes"
-            raise FormatError(
-                f"truncated: {count} '{elt.name}' rows need at least {needed} {unit} of data, "
-                f"the file holds {available}",
-                path=path,
-            )
-
-
-def _wanted(elements: list[tuple[plyfile.PlyElement, int]]) -> set[str]:
-    return {"vertex", *_FACE_ELEMENTS} & {elt.name for elt, _ in elements}
-
-
-def _read_ascii(
-    body: bytes, elements: list[tuple[plyfile.PlyElement, int]], path: Path, notes: list[str]
-) -> dict[str, _Columns]:
-    """Every wanted element's rows; a file that ends without a line break is checked: its last
-    row is dropped with a note when it does not parse (the file was cut inside it), and noted
-    as possibly cut short when it does."""
-    try:
-        text = body.decode("ascii")
-    except UnicodeDecodeError:
-        raise FormatError("ASCII PLY body holds non-ASCII bytes", path=path) from None
-    lines = [ln for ln in text.splitlines() if ln and not ln.isspace()]
-    declared = sum(count for _, count in elements)
-    tail = unterminated_tail(text)
-    last = max((i for i, (_, count) in enumerate(elements) if count), default=-1)
-    cut_in = last if tail is not None and len(lines) == declared else -1
-    wanted = _wanted(elements)
-    out: dict[str, _Columns] = {}
-    pos = 0
-    for i, (elt, count) in enumerate(elements):
-        rows = lines[pos : pos + count]
-        pos += count
-        if len(rows) < count:
-            raise FormatError(
-                f"truncated: element '{elt.name}' declares {count} rows, the file holds "
-                f"{len(rows)}",
-                path=path,
-            )
-        if i == cut_in:
-            where = f" ('{elt.name}' row {count - 1})"
-            if elt.name not in wanted or elt.name in out:
-                notes.append(cut_note(rows[-1].strip(), where))
-                continue
-            try:
-                out[elt.name] = _parse_ascii_element(rows, elt, path)
-            except FormatError as exc:
-                try:
-                    out[elt.name] = _parse_ascii_element(rows[:-1], elt, path)
-                except FormatError:
-                    raise exc from None
-                notes.append(
-                    dropped_cut_note(
-                        rows[-1].strip(),
-                        f"'{elt.name}' row {count - 1} of {count} does not fit the header",
-                    )
-                )
-            else:
-                notes.append(cut_note(rows[-1].strip(), where))
-        elif elt.name in wanted and elt.name not in out:
-            out[elt.name] = _parse_ascii_element(rows, elt, path)
-    if len(lines) > declared:
-        extra = len(lines) - declared
-        notes.append(
-            f"ignored {extra} line{'s' if extra > 1 else ''} after the {declared} rows the "
-            "header declares"
-        )
-    return out
-
-
-def _parse_ascii_element(rows: list[str], elt: plyfile.PlyElement, path: Path) -> _Columns:
-    """Parse an element's rows at once: tokens as one float64 array, then each property in
-    turn by a per-row cursor (lists advance it by their own length)."""
-    n = len(rows)
-    if n == 0:
-        return _empty_columns(elt)
-    try:
-        table = np.loadtxt(rows, dtype=np.float64, comments=None, ndmin=2)
-        width = table.shape[1]
-        flat = table.ravel()
-        starts = np.arange(n, dtype=np.int64) * width
-        ends = starts + width
-    except ValueError:
-        try:
-            tokens = [r.split() for r in rows]
-            widths = np.fromiter(map(len, tokens), dtype=np.int64, count=n)
-            flat = np.array(list(chain.from_iterable(tokens)), dtype=np.float64)
-        except ValueError as exc:
-            raise FormatError(
-                f"malformed value in element '{elt.name}': {exc}", path=path
-            ) from None
-        ends = np.cumsum(widths)
-        starts = ends - widths
-    cur = starts.copy()
-    columns: _Columns = {}
-    for prop in elt.properties:
-        if np.any(cur >= ends):
-            raise FormatError(f"element '{elt.name}': a row ends before '{prop.name}'", path=path)
-        if isinstance(prop, plyfile.PlyListProperty):
-            lengths = _cast(flat[cur], np.dtype(prop.len_dtype), elt, prop, path).astype(np.int64)
-            if np.any(cur + 1 + lengths > ends):
-                raise FormatError(
-                    f"element '{elt.name}': a '{prop.name}' list is longer than its row",
-                    path=path,
-                )
-            total = int(lengths.sum())
-            first = np.cumsum(lengths) - lengths
-            idx = np.repeat(cur + 1, lengths) + (
-                np.arange(total, dtype=np.int64) - np.repeat(first, lengths)
-            )
-            values = _cast(flat[idx], np.dtype(prop.val_dtype), elt, prop, path)
-            columns[prop.name] = _List(lengths, values)
-            cur = cur + 1 + lengths
-        else:
-            columns[prop.name] = _cast(flat[cur], np.dtype(prop.val_dtype), elt, prop, path)
-            cur = cur + 1
-    if np.any(cur != ends):
-        row = int(np.flatnonzero(cur != ends)[0])
-        raise FormatError(
-            f"element '{elt.name}' row {row}: {int(ends[row] - starts[row])} values, expected "
-            f"{int(cur[row] - starts[row])}",
-            path=path,
-        )
-    return columns
-
-
-def _cast(values: np.ndarray, dtype: np.dtype, elt: Any, prop: Any, path: Path) -> np.ndarray:
-    """float64 tokens to a property's declared type; integers must be integral and in range."""
-    dtype = dtype.newbyteorder("=")
-    if dtype.kind == "f":
-        return values.astype(dtype)
-    info = np.iinfo(dtype)
-    ok = np.isfinite(values) & (values == np.round(values))
-    ok &= (values >= info.min) & (values <= info.max)
-    if not np.all(ok):
-        bad = float(values[~ok][0])
-        raise FormatError(
-            f"element '{elt.name}' property '{prop.name}': {bad!r} is not a valid {dtype.name}",
-            path=path,
-        )
-    return values.astype(dtype)
-
-
-def _empty_columns(elt: plyfile.PlyElement) -> _Columns:
-    columns: _Columns = {}
-    for prop in elt.properties:
-        if isinstance(prop, plyfile.PlyListProperty):
-            columns[prop.name] = _List(
-                np.zeros(0, np.int64), np.zeros(0, np.dtype(prop.val_dtype).newbyteorder("="))
-            )
-        else:
-            columns[prop.name] = np.zeros(0, np.dtype(prop.val_dtype).newbyteorder("="))
-    return columns
-
-
-def _read_binary(
-    body: bytes, elements: list[tuple[plyfile.PlyElement, int]], bo: str, path: Path
-) -> dict[str, _Columns]:
-    """Binary bodies from the file's bytes (no memory map: a mapped file that changes while
-    mapped kills the process with SIGBUS). Each element is one ``frombuffer`` when its rows
-    have a fixed size: lists are assumed as long as in the first row, which is then checked
-    for every row; other elements are walked row by row for their list lengths only."""
-    wanted = _wanted(elements)
-    out: dict[str, _Columns] = {}
-    offset = 0
-    last = max(i for i, (elt, _) in enumerate(elements) if elt.name in wanted) if wanted else -1
-    for elt, count in elements[: last + 1]:  # elements after the last wanted one are not read
-        lists = [p for p in elt.properties if isinstance(p, plyfile.PlyListProperty)]
-        if not lists and elt.name not in wanted:
-            offset += count * sum(np.dtype(p.val_dtype).itemsize for p in elt.properties)
-            continue
-        columns, offset = _fixed_rows(body, offset, elt, count, bo)
-        if columns is None:
-            columns, offset = _variable_rows(body, offset, elt, count, bo, path)
-        if elt.name in wanted and elt.name not in out:
-            out[elt.name] = columns
-    return out
-
-
-def _fixed_rows(
-    body: bytes, offset: int, elt: plyfile.PlyElement, count: int, bo: str
-) -> tuple[_Columns | None, int]:
-    fields: list[Any] = []
-    pos = offset
-    for prop in elt.properties:
-        val = np.dtype(prop.val_dtype).newbyteorder(bo)
-        if isinstance(prop, plyfile.PlyListProperty):
-            len_t = np.dtype(prop.len_dtype).newbyteorder(bo)
-            if count == 0 or pos + len_t.itemsize > len(body):
-                return None, offset
-            first = int(np.frombuffer(body, len_t, 1, pos)[0])
-            if first < 0:
-                return None, offset
-            fields += [(prop.name + " length", len_t), (prop.name, val, (first,))]
-            pos += len_t.itemsize + first * val.itemsize
-        else:
-            fields.append((prop.name, val))
-            pos += val.itemsize
-    dtype = np.dtype(fields)
-    if offset + count * dtype.itemsize > len(body):
-        return None, offset
-    rows = np.frombuffer(body, dtype, count, offset)
-    columns: _Columns = {}
-    for prop in elt.properties:
-        values = rows[prop.name].astype(rows[prop.name].dtype.newbyteorder("="))
-        if isinstance(prop, plyfile.PlyListProperty):
-            k = dtype[prop.name].shape[0]
-            if np.any(rows[prop.name + " length"] != k):
-                return None, offset
-            values = _List(np.full(count, k, np.int64), values.reshape(-1))
-        columns[prop.name] = values
-    return columns, offset + count * dtype.itemsize
-
-
-def _variable_rows(
-    body: bytes, offset: int, elt: plyfile.PlyElement, count: int, bo: str, path: Path
-) -> tuple[_Columns, int]:
-    """Walk the rows once for the list lengths, then gather every property's bytes at once."""
-    props = elt.properties
-    steps = []  # per property: (struct length format or None, length size, value size)
-    for prop in props:
-        val = np.dtype(prop.val_dtype).itemsize
-        if isinstance(prop, plyfile.PlyListProperty):
-            len_t = np.dtype(prop.len_dtype)
-            steps.append((bo + len_t.char, len_t.itemsize, val))
-        else:
-            steps.append((None, 0, val))
-    starts = np.empty((count, len(props)), np.int64)
-    lengths = np.ones((count, len(props)), np.int64)
-    pos, end = offset, len(body)
-    try:
-        for row in range(count):
-            for j, (fmt, len_size, val) in enumerate(steps):
-                if fmt is None:
-                    starts[row, j] = pos
-                    pos += val
-                else:
-                    n = struct.unpack_from(fmt, body, pos)[0]
-                    if n < 0:
-                        raise ValueError(f"negative list length {n}")
-                    starts[row, j], lengths[row, j] = pos + len_size, n
-                    pos += len_size + n * val
-            if pos > end:
-                raise ValueError("early end of file")
-    except (struct.error, ValueError) as exc:
-        raise FormatError(
-            f"truncated or corrupt element '{elt.name}' (row {row}): {exc}", path=path
-        ) from None
-    raw = np.frombuffer(body, np.uint8)
-    columns: _Columns = {}
-    for j, prop in enumerate(props):
-        dtype = np.dtype(prop.val_dtype).newbyteorder(bo)
-        size = dtype.itemsize
-        n = lengths[:, j]
-        first = np.cumsum(n) - n
-        item = np.repeat(starts[:, j], n) + size * (np.arange(int(n.sum())) - np.repeat(first, n))
-        values = raw[item[:, None] + np.arange(size)].view(dtype).reshape(-1)
-        values = values.astype(dtype.newbyteorder("="))
-        is_list = isinstance(prop, plyfile.PlyListProperty)
-        columns[prop.name] = _List(n.copy(), values) if is_list else values
-    return columns, pos
 
 
 def _build(
@@ -536,18 +236,6 @@ def _build(
         )
     except ValidationError as exc:
         raise FormatError(str(exc), path=path) from None
-
-
-def _grid_shape_of(meta: Any) -> tuple[int, int] | None:
-    """``meta["grid_shape"]`` as (rows, cols) when it is two positive integers, else None."""
-    shape = (meta or {}).get("grid_shape")
-    if shape is None:
-        return None
-    try:
-        h, w = (int(v) for v in shape)
-    except (TypeError, ValueError):
-        return None
-    return (h, w) if h > 0 and w > 0 else None
 
 
 def _parse_grid_shape(comments: Sequence[str]) -> tuple[int, int] | None:
@@ -676,197 +364,3 @@ def _pick_faces(
             path=path,
         )
     return all_faces, uvs, face_attrs
-
-
-# ----------------------------------------------------------------------------- writing
-
-
-def write_ply(
-    obj: PointCloud | Mesh,
-    path: str | os.PathLike[str],
-    *,
-    binary: bool = True,
-    byte_order: str = "<",
-) -> None:
-    """Write a point cloud or mesh to PLY, atomically.
-
-    Coordinates, normals and covariances are written as ``double`` (exact round trip),
-    colours as ``uchar`` red/green/blue, attributes in their own type (see the module
-    docstring), mesh faces as ``vertex_indices`` (uchar, int) and per-corner uvs as a
-    MeshLab-style ``texcoord`` list; ``unit`` as ``comment unit ..``.
-
-    Args:
-        obj: PointCloud, or Mesh (its texture image is dropped with a ``note:`` line via
-            :func:`meshwright.core.progress.note`: PLY has no standard place for it; use .obj
-            or .glb to keep it).
-        path: target .ply file.
-        binary: binary (default) or ASCII (floats printed with 17 significant digits).
-        byte_order: ``"<"`` little endian (default) or ``">"`` big endian, for binary files.
-
-    Raises:
-        ValidationError: not a PointCloud/Mesh, bad ``byte_order``, an attribute name that is
-            not a single word or clashes with a standard property, or an attribute type PLY
-            cannot hold.
-    """
-    if not isinstance(obj, PointCloud | Mesh):
-        raise ValidationError(f"`obj` must be a PointCloud or Mesh, got {type(obj).__name__}")
-    if byte_order not in ("<", ">"):
-        raise ValidationError(f"`byte_order` must be '<' or '>', got {byte_order!r}")
-    bo = byte_order if binary else "<"
-    if isinstance(obj, Mesh):
-        pts, colors, normals, attrs = (
-            obj.vertices,
-            obj.vertex_colors,
-            obj.vertex_normals,
-            obj.vertex_attributes,
-        )
-    else:
-        pts, colors, normals, attrs = obj.points, obj.colors, obj.normals, obj.attributes
-    vertex = [_Col(k, "f8", pts[:, i]) for i, k in enumerate("xyz")]
-    if colors is not None:
-        vertex += [_Col(k, "u1", colors[:, i]) for i, k in enumerate(("red", "green", "blue"))]
-    if normals is not None:
-        vertex += [_Col(k, "f8", normals[:, i]) for i, k in enumerate(("nx", "ny", "nz"))]
-    vertex += _attribute_columns(attrs, {c.name for c in vertex})
-    elements = [("vertex", len(pts), vertex)]
-    if isinstance(obj, Mesh):
-        m = obj.n_faces
-        face = [_Col("vertex_indices", "i4", _int32(obj.faces, "faces"), "u1")]
-        if obj.uvs is not None:
-            face.append(_Col("texcoord", "f8", obj.uvs.reshape(m, 6), "u1"))
-        face += _attribute_columns(obj.face_attributes, {"vertex_indices", "texcoord"})
-        elements.append(("face", m, face))
-        if obj.texture is not None:
-            progress.note(
-                f"{Path(path).name}: PLY has no place for a texture image: the "
-                f"{obj.texture.shape[1]}x{obj.texture.shape[0]} texture was dropped (the UVs "
-                "are kept as face 'texcoord'); save as .obj or .glb to keep it"
-            )
-    header = _header(
-        elements, _FORMATS[bo] if binary else "ascii", obj.unit, _grid_shape_of(obj.meta)
-    )
-    with atomic_write(path, "wb") as fh:
-        fh.write(header.encode("ascii"))
-        for _, count, cols in elements:
-            if binary:
-                fh.write(_binary_rows(cols, count, bo))
-            elif count:
-                _write_ascii_rows(fh, cols, count)
-
-
-@dataclass(frozen=True)
-class _Col:
-    """One property to write: name, PLY type code, values (rows, ...) and, for a fixed-length
-    list property, the type code of its length."""
-
-    name: str
-    code: str
-    values: np.ndarray
-    len_code: str | None = None
-
-
-def _int32(values: np.ndarray, name: str) -> np.ndarray:
-    if values.size and values.max() > np.iinfo(np.int32).max:
-        raise ValidationError(f"`{name}` indices exceed the int32 range PLY stores")
-    return values.astype(np.int32)
-
-
-def _attribute_columns(attrs: Any, taken: set[str]) -> list[_Col]:
-    cols: list[_Col] = []
-    for name, value in attrs.items():
-        arr = np.asarray(value)
-        if name == "covariance" and arr.shape[1:] == (3, 3):
-            pieces = [(k, arr[:, i, j]) for k, (i, j) in zip(_COV_NAMES, _COV_INDEX, strict=True)]
-        elif arr.ndim == 1:
-            pieces = [(name, arr)]
-        else:
-            flat = arr.reshape(arr.shape[0], -1)
-            pieces = [(f"{name}_{i}", flat[:, i]) for i in range(flat.shape[1])]
-        for key, col in pieces:
-            if not key or any(c.isspace() for c in key) or not key.isascii():
-                raise ValidationError(
-                    f"attribute name {key!r} cannot be a PLY property name (one ASCII word)"
-                )
-            if key in taken:
-                raise ValidationError(f"attribute `{name}` clashes with PLY property '{key}'")
-            taken.add(key)
-            cols.append(_Col(key, *_ply_column(name, col)))
-    return cols
-
-
-def _ply_column(name: str, col: np.ndarray) -> tuple[str, np.ndarray]:
-    """The PLY type code for an attribute column, and the column in that type."""
-    kind, size = col.dtype.kind, col.dtype.itemsize
-    if kind == "b":
-        return "u1", col.astype(np.uint8)
-    if kind == "f":
-        return ("f4", col.astype(np.float32)) if size <= 4 else ("f8", col.astype(np.float64))
-    if kind in "iu":
-        if size <= 4:
-            return f"{kind}{size}", col
-        lo, hi = (int(col.min()), int(col.max())) if col.size else (0, 0)
-        for code in (f"{kind}4",):
-            info = np.iinfo(code)
-            if info.min <= lo and hi <= info.max:
-                return code, col.astype(code)
-        if max(abs(lo), abs(hi)) <= 2**53:
-            return "f8", col.astype(np.float64)
-        raise ValidationError(
-            f"attribute `{name}` holds integers beyond what PLY can store exactly"
-        )
-    raise ValidationError(f"attribute `{name}` has dtype {col.dtype}, which PLY cannot store")
-
-
-def _header(
-    elements: list[tuple[str, int, list[_Col]]],
-    fmt: str,
-    unit: str | None,
-    grid_shape: Sequence[int] | None = None,
-) -> str:
-    lines = ["ply", f"format {fmt} 1.0", "comment written by meshwright"]
-    if unit:
-        lines.append(f"comment unit {unit}")
-    if grid_shape is not None:  # organised data: rows x columns of the scan grid
-        lines.append(f"comment grid_shape {int(grid_shape[0])} {int(grid_shape[1])}")
-    for name, count, cols in elements:
-        lines.append(f"element {name} {count}")
-        for col in cols:
-            if col.len_code:
-                lines.append(
-                    f"property list {_PLY_TYPE[col.len_code]} {_PLY_TYPE[col.code]} {col.name}"
-                )
-            else:
-                lines.append(f"property {_PLY_TYPE[col.code]} {col.name}")
-    lines.append("end_header")
-    return "\n".join(lines) + "\n"
-
-
-def _binary_rows(cols: list[_Col], count: int, bo: str) -> bytes:
-    fields: list[Any] = []
-    for col in cols:
-        if col.len_code:
-            fields.append((f"{col.name} length", col.len_code))
-            fields.append((col.name, bo + col.code, col.values.shape[1:]))
-        else:
-            fields.append((col.name, bo + col.code))
-    rows = np.empty(count, dtype=np.dtype(fields))
-    for col in cols:
-        if col.len_code:
-            rows[f"{col.name} length"] = col.values.shape[1]
-        rows[col.name] = col.values
-    return rows.tobytes()
-
-
-def _write_ascii_rows(fh: Any, cols: list[_Col], count: int) -> None:
-    blocks: list[np.ndarray] = []
-    fmts: list[str] = []
-    for col in cols:
-        values = np.asarray(col.values, dtype=np.float64).reshape(count, -1)
-        if col.len_code:
-            blocks.append(np.full((count, 1), values.shape[1], dtype=np.float64))
-            fmts.append("%d")
-        blocks.append(values)
-        fmts += [
-            "%.17g" if col.code == "f8" else "%.9g" if col.code == "f4" else "%d"
-        ] * values.shape[1]
-    np.savetxt(fh, np.concatenate(blocks, axis=1), fmt=fmts, delimiter=" ")

@@ -45,7 +45,12 @@ from scipy.spatial import cKDTree
 
 from meshwright.core.errors import DegenerateGeometryError, ValidationError
 from meshwright.core.mesh import Mesh
-from meshwright.surface.topology import edge_face_counts, non_manifold_vertices
+from meshwright.surface.topology import (
+    corner_fans,
+    edge_face_counts,
+    edge_groups,
+    non_manifold_vertices,
+)
 
 #: A triangle is degenerate when its area is below this times its longest edge squared
 #: (the same criterion as :data:`meshwright.surface.quality.DEGENERATE_RELATIVE_AREA`).
@@ -174,14 +179,9 @@ def duplicate_faces(faces: np.ndarray) -> np.ndarray:
 def _non_manifold_edge_faces(mesh: Mesh) -> tuple[np.ndarray, int]:
     """(m,) bool faces to remove so that no edge has more than two faces, and the number of
     non-manifold edges found."""
-    f = mesh.faces
-    m = len(f)
-    tail = f.reshape(-1)
-    head = f[:, [1, 2, 0]].reshape(-1)
-    lo, hi = np.minimum(tail, head), np.maximum(tail, head)
-    key = lo * np.int64(int(hi.max(initial=0)) + 1) + hi
-    order = np.argsort(key, kind="stable")
-    _uniq, start, count = np.unique(key[order], return_index=True, return_counts=True)
+    m = mesh.n_faces
+    g = edge_groups(mesh.faces)
+    tail, head, order, start, count = g.tail, g.head, g.order, g.start, g.count
     bad = np.flatnonzero(count > 2)
     remove = np.zeros(m, dtype=bool)
     if bad.size == 0:
@@ -202,7 +202,7 @@ def _non_manifold_edge_faces(mesh: Mesh) -> tuple[np.ndarray, int]:
         halves, faces_here = halves[alive], faces_here[alive]
         if len(faces_here) <= 2:
             continue
-        forward = tail[halves] == lo[halves]  # uses the edge as lo -> hi
+        forward = tail[halves] <= head[halves]  # uses the edge as lo -> hi
         # rank: faces on fewer bad edges first, then those with fewer border edges (a fin
         # dangles), then larger ones
         rank = np.lexsort((-area[faces_here], on_border[faces_here], on_bad[faces_here]))
@@ -220,8 +220,9 @@ def split_non_manifold_vertices(mesh: Mesh) -> tuple[Mesh, int, int]:
     """Split every bow-tie vertex into one vertex per fan of faces around it.
 
     The mesh must be edge-manifold (run the non-manifold edge fix first). Corners are joined
-    into fans across the manifold edges at the vertex, as in
-    :func:`meshwright.surface.topology.non_manifold_vertices`.
+    into fans across the manifold edges at the vertex
+    (:func:`meshwright.surface.topology.corner_fans`, as in
+    :func:`~meshwright.surface.topology.non_manifold_vertices`).
 
     Returns:
         the mesh, the number of vertices split and the number of vertex copies added.
@@ -230,25 +231,7 @@ def split_non_manifold_vertices(mesh: Mesh) -> tuple[Mesh, int, int]:
     bad = non_manifold_vertices(f)
     if bad.size == 0:
         return mesh, 0, 0
-    m = len(f)
-    tail = f.reshape(-1)
-    head = f[:, [1, 2, 0]].reshape(-1)
-    lo, hi = np.minimum(tail, head), np.maximum(tail, head)
-    key = lo * np.int64(int(hi.max(initial=0)) + 1) + hi
-    order = np.argsort(key, kind="stable")
-    _, start, counts = np.unique(key[order], return_index=True, return_counts=True)
-    pair = start[counts == 2]
-    h1, h2 = order[pair], order[pair + 1]
-    corner_tail = np.arange(3 * m, dtype=np.int64)
-    corner_head = (corner_tail // 3) * 3 + (corner_tail % 3 + 1) % 3
-    same = tail[h1] == tail[h2]
-    a1, b1 = corner_tail[h1], corner_head[h1]
-    a2 = np.where(same, corner_tail[h2], corner_head[h2])
-    b2 = np.where(same, corner_head[h2], corner_tail[h2])
-    rows = np.concatenate([a1, b1])
-    cols = np.concatenate([a2, b2])
-    graph = sp.coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(3 * m, 3 * m))
-    _, fan = connected_components(graph, directed=False)
+    fan = corner_fans(f)
     corner_vertex = f.reshape(-1)
     is_bad = np.zeros(mesh.n_vertices, dtype=bool)
     is_bad[bad] = True

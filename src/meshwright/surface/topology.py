@@ -17,6 +17,8 @@ at a vertex; Open3D's ``get_non_manifold_vertices`` needs a conversion per call.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
@@ -25,9 +27,12 @@ from meshwright.core.checks import check_array
 from meshwright.core.errors import DegenerateGeometryError, ValidationError
 
 __all__ = [
+    "EdgeGroups",
     "boundary_edges",
     "boundary_loops",
+    "corner_fans",
     "edge_face_counts",
+    "edge_groups",
     "euler_characteristic",
     "is_edge_manifold",
     "is_watertight",
@@ -60,6 +65,36 @@ def _edge_keys(tail: np.ndarray, head: np.ndarray) -> tuple[np.ndarray, np.ndarr
     hi = np.maximum(tail, head)
     base = np.int64(max(int(hi.max(initial=0)) + 1, 1))
     return lo * base + hi, lo, base
+
+
+@dataclass(frozen=True)
+class EdgeGroups:
+    """The half-edges of a face array grouped by undirected edge.
+
+    Attributes:
+        tail, head: (3m,) int64 vertices of the half-edges: half-edge ``3 f + k`` runs
+            ``faces[f, k] -> faces[f, (k + 1) % 3]``.
+        order: (3m,) int64 half-edges sorted by edge (stable: within an edge by face).
+        start, count: (k,) int64 per edge, in the order of :func:`edge_face_counts`: edge
+            ``e``'s half-edges are ``order[start[e] : start[e] + count[e]]`` (``count`` is its
+            number of faces).
+    """
+
+    tail: np.ndarray
+    head: np.ndarray
+    order: np.ndarray
+    start: np.ndarray
+    count: np.ndarray
+
+
+def edge_groups(faces: np.ndarray) -> EdgeGroups:
+    """Group the half-edges of ``faces`` ((m, 3) int64 vertex indices) by undirected edge."""
+    f = _faces(faces)
+    tail, head = _half_edges(f)
+    keys, _, _ = _edge_keys(tail, head)
+    order = np.argsort(keys, kind="stable")
+    _, start, count = np.unique(keys[order], return_index=True, return_counts=True)
+    return EdgeGroups(tail, head, order, start.astype(np.int64), count.astype(np.int64))
 
 
 def edge_face_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -150,22 +185,46 @@ def non_manifold_vertices(faces: np.ndarray) -> np.ndarray:
         (k,) int64 sorted vertex indices.
     """
     f = _faces(faces)
-    m = f.shape[0]
-    if m == 0:
+    if f.shape[0] == 0:
         return np.zeros(0, np.int64)
-    tail, head = _half_edges(f)
-    keys, _, _ = _edge_keys(tail, head)
-    order = np.argsort(keys, kind="stable")
-    skeys = keys[order]
-    _, start, counts = np.unique(skeys, return_index=True, return_counts=True)
-    bad_edges = counts > 2
-    bad_vertices = np.concatenate([tail[order[start[bad_edges]]], head[order[start[bad_edges]]]])
+    g = edge_groups(f)
+    first = g.order[g.start[g.count > 2]]  # a half-edge of each non-manifold edge
+    bad_vertices = np.concatenate([g.tail[first], g.head[first]])
+    pairs = np.unique(np.stack([f.reshape(-1), _fans(g)], axis=1), axis=0)
+    verts, fans = np.unique(pairs[:, 0], return_counts=True)
+    bowtie = verts[fans > 1]
+    return np.unique(np.concatenate([bowtie, bad_vertices])).astype(np.int64)
+
+
+def corner_fans(faces: np.ndarray) -> np.ndarray:
+    """The fan of faces around a vertex that each corner belongs to.
+
+    Corner ``3 f + k`` is vertex ``faces[f, k]`` in face ``f``. Two corners of a vertex share a
+    fan when their faces are joined across manifold edges (exactly two faces) at the vertex,
+    whatever the faces' orientation; a bow-tie vertex has corners in several fans.
+
+    Args:
+        faces: (m, 3) int64 vertex indices.
+
+    Returns:
+        (3m,) int64 fan labels (connected components of the corner graph; a label is unique
+        to one vertex, as a fan never crosses to another vertex).
+    """
+    f = _faces(faces)
+    if f.shape[0] == 0:
+        return np.zeros(0, np.int64)
+    return _fans(edge_groups(f))
+
+
+def _fans(g: EdgeGroups) -> np.ndarray:
+    """(3m,) int64 fan label per corner (:func:`corner_fans`) from the grouped half-edges."""
+    m = len(g.tail) // 3
     # Manifold interior edges: the two half-edges are consecutive in sorted order.
-    pair = start[counts == 2]
-    h1, h2 = order[pair], order[pair + 1]
+    pair = g.start[g.count == 2]
+    h1, h2 = g.order[pair], g.order[pair + 1]
     corner_tail = np.arange(3 * m, dtype=np.int64)  # corner of the tail vertex of half-edge i
     corner_head = (corner_tail // 3) * 3 + (corner_tail % 3 + 1) % 3
-    same = tail[h1] == tail[h2]  # inconsistently oriented neighbours
+    same = g.tail[h1] == g.tail[h2]  # inconsistently oriented neighbours
     a1, b1 = corner_tail[h1], corner_head[h1]
     a2 = np.where(same, corner_tail[h2], corner_head[h2])
     b2 = np.where(same, corner_head[h2], corner_tail[h2])
@@ -173,11 +232,7 @@ def non_manifold_vertices(faces: np.ndarray) -> np.ndarray:
     cols = np.concatenate([a2, b2])
     graph = sp.coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(3 * m, 3 * m))
     _, labels = connected_components(graph, directed=False)
-    corner_vertex = f.reshape(-1)
-    pairs = np.unique(np.stack([corner_vertex, labels.astype(np.int64)], axis=1), axis=0)
-    verts, fans = np.unique(pairs[:, 0], return_counts=True)
-    bowtie = verts[fans > 1]
-    return np.unique(np.concatenate([bowtie, bad_vertices])).astype(np.int64)
+    return labels.astype(np.int64)
 
 
 def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
