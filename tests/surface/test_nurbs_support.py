@@ -202,7 +202,7 @@ def test_bunny_range_grid_net_is_held_and_the_surface_trimmed(data_dir: Path) ->
     from meshwright.surface.grid_mesh import organised_grid_mesh
 
     mesh = organised_grid_mesh(read_range_grid(data_dir / "scans/stanford_bunny/bun000.ply"))
-    points = mesh.to_pointcloud()  # as from a PLY: flat grid_index, no grid shape
+    points = mesh.to_pointcloud().replace(meta={})  # flat grid_index without a grid shape
     size = np.ptp(mesh.vertices, axis=0).max()
     plain = fit_nurbs(points, optimize=False, support_smoothing=0.0)
     held = fit_nurbs(points, optimize=False)
