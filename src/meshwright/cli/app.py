@@ -356,6 +356,7 @@ def _register_subcommands() -> None:
         register,
         stereo,
         synth,
+        texture,
         triangulate,
     )
 
@@ -368,6 +369,7 @@ def _register_subcommands() -> None:
     app.add_typer(synth.app, name="synth")
     triangulate.register(app)
     register.register(app)
+    texture.register(app)
     quality.register(app)
 
 
