@@ -1,0 +1,643 @@
+"""Radiometric correction between photos: per-photo colour transforms solved jointly.
+
+Seed 000 lists "differences in color and illumination" between the photos of an object as a
+problem of photorealistic texturing, and seed 002 notes that "the color information from images
+may be different due to the light variations or camera color balance", which "must be" adjusted
+before blending. With a view-independent (Lambertian) surface, every photo that sees a surface
+point should report the same colour once its exposure is undone; the samples that several
+photos see tie the photos together.
+
+Model of photo ``i`` (per channel ``c``; ``x`` = the photo's value in digital numbers, ``x'`` =
+the value in the reference photo's radiometry):
+
+- ``gain``:         ``x' = a_ic x``
+- ``gain-offset``:  ``x' = a_ic x + b_ic`` (default)
+- ``matrix``:       ``x' = M_i x + b_i`` (3 x 3 colour matrix and offset: cross-channel
+  white balance)
+- ``gamma``:        ``x' = 255 a_ic (x / 255) ^ g_ic`` (a power law, fitted as a line in log
+  space). A camera's response ``x = 255 (e L) ^ (1 / gamma)`` (exposure ``e``, radiance ``L``)
+  makes the relation between two photos exactly a power law, which the affine models only
+  approximate.
+
+Estimation (written here: no library solves this joint problem; numpy and scipy.sparse), in
+two stages over the samples seen by at least two photos (positive weight), leaving out clipped
+values (0 or 255; below 4 for ``gamma``), with photo ``reference`` fixed to the identity
+(which fixes the gauge):
+
+1. Pairwise start: for every such sample, photo pair ``i < j`` and channel one residual
+   ``f_i(x_pi) - f_j(x_pj)``, linear in the unknowns of all photos; solved together by
+   weighted linear least squares (a sparse design matrix, normal equations of size
+   (k - 1) q), pair weights ``sqrt(w_pi w_pj)`` (blend weights normalised per sample), two
+   Huber passes (``delta = 1.345 sigma``, ``sigma`` from the median absolute residual).
+   This puts the noise of both photos into the regressors, which biases the transforms
+   towards "all photos equally flat" (by ~1 % in gain on the narrow colour range of a face).
+2. Maximum-likelihood refinement: the unknowns are the transforms *and* the true colour of
+   every sample, the noise is on the observations only: ``x_pi = h_i(t_p) + e`` with ``h_i``
+   the inverse of photo i's correction. Per-channel models: Gauss-Newton per channel with
+   the sample colours eliminated (Schur complement, as in bundle adjustment), converging in
+   a few steps from the start; the colour matrix model: alternating the two linear
+   sub-problems. Tukey's biweight (``c = 4.685 sigma``, zero weight beyond) on the
+   observation residuals, so misregistered samples near depth edges or specular spots do
+   not bias the gains (Huber alone leaves ~1.5 % gain error with 5 % gross outliers).
+
+Residuals of the ``gamma`` model are in log space, weighted by the squared value, so that all
+models minimise approximately the same digital-number residual.
+
+``rms_before`` / ``rms_after``: the root mean square deviation of each photo's value from the
+weighted mean of all photos that see the sample, over the samples of the fit and their
+unclipped channels, in digital numbers, before and after the correction (outliers included).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.sparse as sp
+
+from meshwright.core.checks import check_array, frozen
+from meshwright.core.errors import ValidationError
+
+__all__ = [
+    "RADIOMETRIC_MODELS",
+    "Radiometric",
+    "RadiometricModel",
+    "apply_radiometric",
+    "radiometric_gains",
+]
+
+RadiometricModel = Literal["gain-offset", "gain", "matrix", "gamma"]
+RADIOMETRIC_MODELS: tuple[str, ...] = ("gain-offset", "gain", "matrix", "gamma")
+
+#: Values at or beyond these (digital numbers) count as clipped and are left out of the fit.
+CLIP_LOW = 0.5
+CLIP_HIGH = 254.5
+#: The gamma model also leaves out values below this (the log of a dark value is all noise).
+GAMMA_LOW = 4.0
+#: The pairwise least-squares start uses at most this many samples.
+PAIRWISE_SAMPLES = 20_000
+
+
+@dataclass(frozen=True, eq=False)
+class Radiometric:
+    """Per-photo colour transforms into the reference photo's radiometry.
+
+    Attributes:
+        model: ``gain``, ``gain-offset``, ``matrix`` or ``gamma`` (module docstring).
+        gains: (k, 3) float64 per-channel gains ``a`` (the diagonal of ``matrices`` for the
+            affine models; the power law's factor for ``gamma``).
+        offsets: (k, 3) float64 offsets ``b``, digital numbers (0 for ``gain`` and ``gamma``).
+        matrices: (k, 3, 3) float64 colour matrices ``M`` (diagonal unless ``matrix``).
+        exponents: (k, 3) float64 power-law exponents ``g`` (1 unless ``gamma``).
+        reference: index of the photo held fixed (identity).
+        rms_before: RMS disagreement between photos on shared samples before, digital numbers.
+        rms_after: the same after the correction, digital numbers.
+        n_shared: number of samples seen by at least two photos (with positive weight).
+        n_used: how many of them entered the fit (at most ``max_samples``).
+        connected: (k,) bool: the photo shares samples with the reference (directly or through
+            other photos); photos that do not keep the identity.
+    """
+
+    model: str
+    gains: np.ndarray
+    offsets: np.ndarray
+    matrices: np.ndarray
+    exponents: np.ndarray
+    reference: int
+    rms_before: float
+    rms_after: float
+    n_shared: int
+    n_used: int
+    connected: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("gains", "offsets", "matrices", "exponents", "connected"):
+            object.__setattr__(self, name, frozen(np.asarray(getattr(self, name))))
+
+    @property
+    def n_photos(self) -> int:
+        return int(self.gains.shape[0])
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready summary (lists of floats) for metrics files."""
+        out: dict[str, object] = {
+            "model": self.model,
+            "reference": self.reference,
+            "gains": self.gains.round(6).tolist(),
+            "offsets": self.offsets.round(4).tolist(),
+            "rms_before": round(self.rms_before, 4),
+            "rms_after": round(self.rms_after, 4),
+            "n_shared": self.n_shared,
+            "connected": self.connected.tolist(),
+        }
+        if self.model == "matrix":
+            out["matrices"] = self.matrices.round(6).tolist()
+        if self.model == "gamma":
+            out["exponents"] = self.exponents.round(6).tolist()
+        return out
+
+
+def _check_inputs(colours: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    c = np.asarray(colours, dtype=np.float64)
+    if c.ndim != 3 or c.shape[2] != 3:
+        raise ValidationError(f"`colours` must have shape (n, k, 3), got {tuple(c.shape)}")
+    w = check_array(weights, "weights", shape=c.shape[:2], dtype=np.float64)
+    if w.size and w.min() < 0:
+        raise ValidationError(f"`weights` must be >= 0, got a minimum of {w.min()}")
+    bad = (w > 0) & ~np.isfinite(c).all(axis=2)
+    if bad.any():
+        raise ValidationError(
+            f"`colours` are NaN at {int(bad.sum())} (sample, photo) pairs with a positive weight"
+        )
+    return c, w
+
+
+def _transform(
+    model: str, params: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(3, q) parameters of one photo (one row per output channel) -> gains, offsets,
+    matrix, exponents."""
+    m = np.eye(3)
+    off = np.zeros(3)
+    exp = np.ones(3)
+    gains = np.ones(3)
+    if model == "gain":
+        gains = params[:, 0]
+        m = np.diag(gains)
+    elif model == "gain-offset":
+        gains, off = params[:, 0], params[:, 1]
+        m = np.diag(gains)
+    elif model == "matrix":
+        m, off = params[:, :3], params[:, 3]
+        gains = np.diag(m).copy()
+    else:  # gamma: log x' = g log x + log a (x in [0, 1])
+        exp, gains = params[:, 0], np.exp(params[:, 1])
+    return gains, off, m, exp
+
+
+def _identity(model: str) -> np.ndarray:
+    """(3, q) identity parameters of a photo."""
+    if model == "gain":
+        return np.ones((3, 1))
+    if model in ("gain-offset", "gamma"):
+        return np.column_stack([np.ones(3), np.zeros(3)])
+    return np.hstack([np.eye(3), np.zeros((3, 1))])
+
+
+def _features(model: str, x: np.ndarray, channel: int) -> np.ndarray:
+    """(m, q) regressors of values ``x`` (m, 3) for output ``channel``."""
+    if model == "gain":
+        return x[:, channel : channel + 1]
+    if model == "gain-offset":
+        return np.column_stack([x[:, channel], np.ones(len(x))])
+    if model == "matrix":
+        return np.column_stack([x, np.ones(len(x))])
+    return np.column_stack([np.log(np.maximum(x[:, channel], 1e-6) / 255.0), np.ones(len(x))])
+
+
+def _pairs(valid: np.ndarray, norm_w: np.ndarray) -> tuple[np.ndarray, ...]:
+    """All (sample, i, j) with i < j both valid, and their weights sqrt(w_i w_j)."""
+    k = valid.shape[1]
+    s_list, i_list, j_list, w_list = [], [], [], []
+    for i in range(k):
+        for j in range(i + 1, k):
+            both = np.flatnonzero(valid[:, i] & valid[:, j])
+            if len(both):
+                s_list.append(both)
+                i_list.append(np.full(len(both), i))
+                j_list.append(np.full(len(both), j))
+                w_list.append(np.sqrt(norm_w[both, i] * norm_w[both, j]))
+    if not s_list:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty, np.zeros(0)
+    return (
+        np.concatenate(s_list),
+        np.concatenate(i_list),
+        np.concatenate(j_list),
+        np.concatenate(w_list),
+    )
+
+
+def _connected(k: int, reference: int, pi: np.ndarray, pj: np.ndarray) -> np.ndarray:
+    graph = sp.coo_matrix((np.ones(len(pi)), (pi, pj)), shape=(k, k))
+    from scipy.sparse.csgraph import connected_components
+
+    _, label = connected_components(graph, directed=False)
+    return np.asarray(label == label[reference])
+
+
+def _disagreement(c: np.ndarray, w: np.ndarray, use: np.ndarray) -> float:
+    """RMS deviation from the weighted per-sample mean over (sample, photo, channel) ``use``."""
+    ww = np.where(use, w[:, :, None], 0.0)
+    total = ww.sum(axis=1)
+    cc = np.where(use, c, 0.0)
+    mean = np.divide((ww * cc).sum(axis=1), total, out=np.zeros_like(total), where=total > 0)
+    dev = np.where(use & (total[:, None, :] > 0), c - mean[:, None, :], 0.0)
+    count = int(np.count_nonzero(use & (total[:, None, :] > 0)))
+    return float(np.sqrt(np.sum(dev**2) / count)) if count else 0.0
+
+
+def radiometric_gains(
+    colours: np.ndarray,
+    weights: np.ndarray,
+    *,
+    model: RadiometricModel = "gain-offset",
+    reference: int = 0,
+    robust: bool = True,
+    max_samples: int = 50_000,
+) -> Radiometric:
+    """Per-photo colour transforms that make all photos agree with photo ``reference``.
+
+    Args:
+        colours: (n, k, 3) float64 colour of each sample in each photo (NaN where unseen),
+            digital numbers (:func:`~meshwright.texture.colours.sample_colours`).
+        weights: (n, k) float64 weights >= 0 (:func:`~meshwright.texture.blend.blend_weights`,
+            not ``best``, whose one-hot weights share no sample); a sample enters the fit
+            where at least two photos have a positive weight.
+        model: ``gain-offset`` (default), ``gain``, ``matrix`` or ``gamma`` (module docstring).
+        reference: the photo held fixed (identity).
+        robust: reweight the residuals (Huber, then Tukey's biweight) against outliers;
+            False = plain least squares.
+        max_samples: at most this many shared samples enter the fit (evenly strided; the
+            pairwise start uses at most ``PAIRWISE_SAMPLES`` of them).
+
+    Returns:
+        Radiometric with the transforms, RMS disagreement before and after over the samples
+        of the fit (digital numbers) and the number of shared samples.
+
+    Raises:
+        ValidationError: bad shapes, a reference outside ``0..k-1`` or an unknown model.
+    """
+    c, w = _check_inputs(colours, weights)
+    k = w.shape[1]
+    if model not in RADIOMETRIC_MODELS:
+        raise ValidationError(
+            f"`model` must be one of {', '.join(RADIOMETRIC_MODELS)}, got {model!r}"
+        )
+    if isinstance(reference, bool) or not isinstance(reference, int | np.integer):
+        raise ValidationError(f"`reference` must be an integer, got {reference!r}")
+    if not 0 <= reference < k:
+        raise ValidationError(f"`reference` must be in 0..{k - 1}, got {reference}")
+    if isinstance(max_samples, bool) or not isinstance(max_samples, int) or max_samples < 1:
+        raise ValidationError(f"`max_samples` must be an integer >= 1, got {max_samples!r}")
+    reference = int(reference)
+    valid = w > 0
+    shared = np.flatnonzero(valid.sum(axis=1) >= 2)
+    n_shared = len(shared)
+    params = np.stack([_identity(model)] * k)  # (k, 3, q)
+    fit = shared[:: max(1, -(-n_shared // max_samples))]
+    cf, wf = c[fit], w[fit]
+    vf = valid[fit]
+    norm_w = wf / np.maximum(wf.max(axis=1, keepdims=True), 1e-300)
+    low = GAMMA_LOW if model == "gamma" else CLIP_LOW
+    unclipped = np.where(vf[:, :, None], (cf > low) & (cf < CLIP_HIGH), False)
+    start = np.arange(0, len(fit), max(1, -(-len(fit) // PAIRWISE_SAMPLES)))
+    ps, pi, pj, pw = _pairs(vf[start], norm_w[start])
+    ps = start[ps]
+    connected = np.zeros(k, dtype=bool)
+    connected[reference] = True
+    if len(ps):
+        connected = _connected(k, reference, pi, pj)
+        free = [i for i in range(k) if i != reference and connected[i]]
+        column = np.full(k, -1, dtype=np.int64)
+        column[free] = np.arange(len(free))
+        for ch in range(3):
+            if model == "matrix":
+                ok = unclipped[ps, pi].all(axis=1) & unclipped[ps, pj].all(axis=1)
+            else:
+                ok = unclipped[ps, pi, ch] & unclipped[ps, pj, ch]
+            if not ok.any() or not free:
+                continue
+            s, a, b, pwc = ps[ok], pi[ok], pj[ok], pw[ok]
+            sol = _solve_channel(
+                model,
+                ch,
+                cf[s, a],
+                cf[s, b],
+                a,
+                b,
+                pwc,
+                column,
+                reference,
+                len(free),
+                2 if robust else 0,
+            )
+            for i in free:
+                params[i, ch] = sol[column[i]]
+        if free:
+            params = _refine(model, cf, norm_w, unclipped, params, free, robust)
+    gains = np.zeros((k, 3))
+    offsets = np.zeros((k, 3))
+    matrices = np.zeros((k, 3, 3))
+    exponents = np.zeros((k, 3))
+    for i in range(k):
+        gains[i], offsets[i], matrices[i], exponents[i] = _transform(model, params[i])
+    radio = Radiometric(
+        model,
+        gains,
+        offsets,
+        matrices,
+        exponents,
+        reference,
+        0.0,
+        0.0,
+        n_shared,
+        len(fit),
+        connected,
+    )
+    use = np.where(vf[:, :, None], (cf > CLIP_LOW) & (cf < CLIP_HIGH), False)
+    before = _disagreement(cf, wf, use)
+    after = _disagreement(apply_radiometric(cf, radio, clip=False), wf, use)
+    return dataclasses.replace(radio, rms_before=before, rms_after=after)
+
+
+def _solve_channel(
+    model: str,
+    channel: int,
+    xa: np.ndarray,
+    xb: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    pair_w: np.ndarray,
+    column: np.ndarray,
+    reference: int,
+    n_free: int,
+    iterations: int,
+) -> np.ndarray:
+    """Weighted (Huber-reweighted) least squares for one output channel.
+
+    Residual of pair ``(a, b)``: ``phi(xa) . theta_a - phi(xb) . theta_b``; the reference's
+    ``theta`` is the identity (its term goes to the right-hand side). Returns (n_free, q)
+    parameters.
+    """
+    fa = _features(model, xa, channel)
+    fb = _features(model, xb, channel)
+    q = fa.shape[1]
+    ident = _identity(model)[channel]
+    m = len(xa)
+    rhs = np.zeros(m)
+    blocks_r, blocks_c, blocks_v = [], [], []
+    rows = np.arange(m)
+    for feat, who, sign in ((fa, a, 1.0), (fb, b, -1.0)):
+        is_ref = who == reference
+        rhs -= np.where(is_ref, sign * (feat @ ident), 0.0)
+        col = column[who]
+        use = ~is_ref & (col >= 0)
+        for p in range(q):
+            blocks_r.append(rows[use])
+            blocks_c.append(col[use] * q + p)
+            blocks_v.append(sign * feat[use, p])
+    design = sp.csr_matrix(
+        (np.concatenate(blocks_v), (np.concatenate(blocks_r), np.concatenate(blocks_c))),
+        shape=(m, n_free * q),
+    )
+    # Residual scale in digital numbers: the gamma model works in log space.
+    scale = 0.5 * (xa[:, channel] + xb[:, channel]) if model == "gamma" else np.ones(m)
+    base_w = pair_w * scale**2
+    robust = np.ones(m)
+    theta = np.tile(ident, n_free)
+    for _ in range(iterations + 1):
+        ww = base_w * robust
+        normal = (design.T @ design.multiply(ww[:, None])).toarray()
+        moment = design.T @ (ww * rhs)
+        # A tiny ridge towards the identity keeps photos with few samples well-posed.
+        ridge = 1e-9 * max(float(np.trace(normal)) / max(len(normal), 1), 1e-12)
+        normal[np.diag_indices_from(normal)] += ridge
+        moment = moment + ridge * np.tile(ident, n_free)
+        theta = np.linalg.solve(normal, moment)
+        absr = np.abs((design @ theta - rhs) * scale)
+        delta = 1.345 * max(1.4826 * float(np.median(absr)) if m else 0.0, 0.25)
+        robust = np.where(absr > delta, delta / np.maximum(absr, 1e-300), 1.0)
+    return theta.reshape(n_free, q)
+
+
+def apply_radiometric(colours: np.ndarray, radio: Radiometric, *, clip: bool = True) -> np.ndarray:
+    """Bring every photo's colours into the reference photo's radiometry.
+
+    Args:
+        colours: (n, k, 3) float64 colours of n samples in the k photos of ``radio``, digital
+            numbers (NaN stays NaN).
+        radio: the transforms (:func:`radiometric_gains`).
+        clip: clip the result to [0, 255].
+
+    Returns:
+        (n, k, 3) float64 corrected colours, digital numbers.
+    """
+    c = np.asarray(colours, dtype=np.float64)
+    if c.ndim != 3 or c.shape[1:] != (radio.n_photos, 3):
+        raise ValidationError(
+            f"`colours` must have shape (n, {radio.n_photos}, 3), got {tuple(c.shape)}"
+        )
+    out = np.empty_like(c)
+    for i in range(radio.n_photos):
+        x = c[:, i]
+        if radio.model == "gamma":
+            y = 255.0 * radio.gains[i] * (np.maximum(x, 0.0) / 255.0) ** radio.exponents[i]
+        else:
+            y = x @ radio.matrices[i].T + radio.offsets[i]
+        out[:, i] = y
+    if clip:
+        np.clip(out, 0.0, 255.0, out=out)
+    return out
+
+
+def _forward(model: str, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Correction parameters (k, 3, q) -> forward model ``z_i = A_i t + c_i`` in the working
+    domain (digital numbers; ``log(x / 255)`` for ``gamma``): (k, 3, 3) A and (k, 3) c."""
+    k = len(params)
+    a = np.zeros((k, 3, 3))
+    c = np.zeros((k, 3))
+    for i in range(k):
+        gains, off, m, exp = _transform(model, params[i])
+        if model == "gamma":
+            a[i] = np.diag(1.0 / exp)
+            c[i] = -np.log(gains) / exp
+        else:
+            a[i] = np.linalg.inv(m)
+            c[i] = -a[i] @ off
+    return a, c
+
+
+def _correction(model: str, a: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_forward` for one photo: (3, 3) A and (3,) c -> (3, q) parameters."""
+    if model == "gamma":
+        d = np.diag(a)
+        return np.column_stack([1.0 / d, -c / d])
+    m = np.linalg.inv(a)
+    b = -m @ c
+    if model == "gain":
+        return np.diag(m)[:, None].copy()
+    if model == "gain-offset":
+        return np.column_stack([np.diag(m), b])
+    return np.hstack([m, b[:, None]])
+
+
+def _working(
+    model: str, x: np.ndarray, norm_w: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | float]:
+    """Working-domain values z (m, k, 3) (digital numbers; ``log(x / 255)`` for ``gamma``),
+    base observation weights (m, k, 3) and the factor that turns a working-domain residual
+    into digital numbers."""
+    if model == "gamma":
+        z = np.log(np.maximum(np.nan_to_num(x, nan=255.0), 1e-6) / 255.0)
+        xv = np.where(valid, x, 0.0)
+        base = np.where(valid, norm_w[:, :, None], 0.0) * xv**2
+        return np.where(valid, z, 0.0), base, np.where(valid, x, 1.0)
+    return np.where(valid, x, 0.0), np.where(valid, norm_w[:, :, None], 0.0), 1.0
+
+
+def _tukey(resid: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """Tukey biweight factors (same shape as ``resid``), sigma from the median residual."""
+    used = resid[base > 0]
+    sigma = max(1.4826 * float(np.median(used)) if len(used) else 0.0, 0.25)
+    u = resid / (4.685 * sigma)
+    return np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
+
+
+def _refine(
+    model: str,
+    x: np.ndarray,
+    norm_w: np.ndarray,
+    valid: np.ndarray,
+    params: np.ndarray,
+    free: list[int],
+    robust: bool,
+) -> np.ndarray:
+    """Maximum-likelihood refinement of the pairwise solution.
+
+    The pairwise residuals put the noise of both photos into the regressors, which biases
+    the transforms (by ~1 % in gain on narrow colour ranges, towards "all photos equally
+    flat"). Here the unknowns are the transforms *and* the true colour ``t_p`` of every
+    sample: ``z_pi = A_i t_p + c_i + e_pi`` with the noise ``e`` on the observations only
+    (``A``, ``c`` the inverse of the correction; the reference's is the identity), with
+    Tukey's biweight on the observation residuals (if ``robust``). Per-channel models are
+    solved per channel by Gauss-Newton with the sample colours eliminated (Schur
+    complement, as in bundle adjustment: a dense system of two unknowns per photo); the
+    colour matrix model by alternating the two linear sub-problems.
+
+    Args:
+        x: (m, k, 3) values, digital numbers. norm_w: (m, k) sample weights in [0, 1].
+        valid: (m, k, 3) bool usable (seen, unclipped) observations.
+        params: (k, 3, q) correction parameters (those of the photos in ``free`` are refined).
+    """
+    z, base, scale = _working(model, x, norm_w, valid)
+    a, c = _forward(model, params)
+    if model == "matrix":
+        a, c = _alternate(z, base, scale, a, c, free, robust)
+    else:
+        g = np.einsum("kii->ki", a).copy()
+        for ch in range(3):
+            sc = scale if np.ndim(scale) == 0 else scale[:, :, ch]  # type: ignore[index]
+            g[:, ch], c[:, ch] = _gauss_newton(
+                z[:, :, ch], base[:, :, ch], sc, g[:, ch], c[:, ch], free, model != "gain", robust
+            )
+        a = np.stack([np.diag(row) for row in g])
+    out = params.copy()
+    for i in free:
+        out[i] = _correction(model, a[i], c[i])
+    return out
+
+
+def _gauss_newton(
+    z: np.ndarray,
+    base: np.ndarray,
+    scale: np.ndarray | float,
+    g: np.ndarray,
+    o: np.ndarray,
+    free: list[int],
+    offset: bool,
+    robust: bool,
+    steps: int = 8,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One channel: ``z_pi = g_i t_p + o_i``; (m, k) values and weights; (k,) g and o.
+
+    Gauss-Newton on (t, g, o) with the t eliminated per sample; Tukey weights from the
+    residuals of the previous step. Returns the refined (k,) g and o."""
+    m, k = z.shape
+    q = 2 if offset else 1
+    col = np.full(k, -1, dtype=np.int64)
+    col[free] = np.arange(len(free))
+    g, o = g.copy(), o.copy()
+    weight = base.copy()
+    for step in range(steps):
+        # Sample colours given the transforms (exact: linear in t).
+        htt = (weight * g * g).sum(axis=1)
+        hpos = htt > 0
+        t = np.divide((weight * g * (z - o)).sum(axis=1), htt, out=np.zeros(m), where=hpos)
+        r = z - g * t[:, None] - o
+        if step and robust:
+            weight = base * _tukey(np.abs(r * scale), base)
+            htt = (weight * g * g).sum(axis=1)
+            hpos = htt > 0
+        # Normal equations in (t, theta); J = d(prediction) / d(unknowns).
+        n_theta = q * len(free)
+        e = np.zeros((m, n_theta))  # H_t,theta
+        u = np.zeros((n_theta, n_theta))
+        b_theta = np.zeros(n_theta)
+        for i in free:
+            wi = weight[:, i]
+            j = q * col[i]
+            e[:, j] = wi * g[i] * t
+            u[j, j] = np.sum(wi * t * t)
+            b_theta[j] = np.sum(wi * t * r[:, i])
+            if offset:
+                e[:, j + 1] = wi * g[i]
+                u[j, j + 1] = u[j + 1, j] = np.sum(wi * t)
+                u[j + 1, j + 1] = np.sum(wi)
+                b_theta[j + 1] = np.sum(wi * r[:, i])
+        b_t = (weight * g * r).sum(axis=1)
+        inv = np.divide(1.0, htt, out=np.zeros(m), where=hpos)
+        schur = u - e.T @ (e * inv[:, None])
+        rhs = b_theta - e.T @ (b_t * inv)
+        schur[np.diag_indices_from(schur)] += 1e-12 * max(float(np.trace(schur)), 1e-300)
+        try:
+            delta = np.linalg.solve(schur, rhs)
+        except np.linalg.LinAlgError:
+            break
+        for i in free:
+            j = q * col[i]
+            g[i] += delta[j]
+            if offset:
+                o[i] += delta[j + 1]
+        if np.abs(delta).max() < 1e-10:
+            break
+    return g, o
+
+
+def _alternate(
+    z: np.ndarray,
+    base: np.ndarray,
+    scale: np.ndarray | float,
+    a: np.ndarray,
+    c: np.ndarray,
+    free: list[int],
+    robust: bool,
+    steps: int = 30,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Colour matrix model: alternate sample colours (3 x 3 solves) and per-photo affine
+    fits, with Tukey weights. Returns refined (k, 3, 3) A and (k, 3) c."""
+    a, c = a.copy(), c.copy()
+    weight = base.copy()
+    for _ in range(steps):
+        aw = np.einsum("kji,nkj->nkij", a, weight)  # A^T diag(W)
+        normal = np.einsum("nkij,kjl->nil", aw, a) + 1e-12 * np.eye(3)
+        rhs = np.einsum("nkij,nkj->ni", aw, z - c[None])
+        t = np.linalg.solve(normal, rhs[:, :, None])[:, :, 0]
+        feat = np.column_stack([t, np.ones(len(t))])
+        a_old, c_old = a.copy(), c.copy()
+        for i in free:
+            for ch in range(3):
+                wi = weight[:, i, ch]
+                normal_i = feat.T @ (feat * wi[:, None])
+                if np.linalg.matrix_rank(normal_i) == 4:
+                    sol = np.linalg.solve(normal_i, feat.T @ (wi * z[:, i, ch]))
+                    a[i, ch], c[i, ch] = sol[:3], sol[3]
+        pred = np.einsum("kij,nj->nki", a, t) + c[None]
+        if robust:
+            weight = base * _tukey(np.abs((z - pred) * scale), base)
+        change = max(float(np.abs(a - a_old).max()), float(np.abs(c - c_old).max()) / 255.0)
+        if change < 1e-6:
+            break
+    return a, c

@@ -1,0 +1,217 @@
+"""Blending weights (angle, average, best, smooth) and eq. 2.17 blending, against ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from meshwright.core.errors import ValidationError
+from meshwright.core.mesh import Mesh
+from meshwright.synth import Ground, Scene, default_photo_cameras, default_scene, photo_set
+from meshwright.texture.blend import WEIGHT_MODES, blend, blend_weights, smoothstep
+from meshwright.texture.colours import sample_colours
+from meshwright.texture.fill import fill_unseen
+from meshwright.texture.radiometric import apply_radiometric, radiometric_gains
+from tests.texture.truth import FLAT, GAINS, TrueVisibility, psnr, seed_setup, true_visibility
+
+
+def _vis(**fields: np.ndarray) -> TrueVisibility:
+    visible = fields["visible"]
+    n, k = visible.shape
+    base = {
+        "pixels": np.zeros((n, k, 2)),
+        "cos_angle": np.ones((n, k)),
+        "depth": np.ones((n, k)),
+        "border_distance": np.full((n, k), 100.0),
+        "occlusion_distance": np.full((n, k), 64.0),
+        "footprint": np.ones((n, k)),
+    }
+    base.update(fields)
+    return TrueVisibility(**base)  # type: ignore[arg-type]
+
+
+VISIBLE = np.array([[True, True, False], [True, False, True], [False, False, False]])
+COS = np.array([[0.9, 0.5, 0.99], [0.2, 0.8, 0.6], [0.7, 0.7, 0.7]])
+FOOT = np.array([[100.0, 300.0, 500.0], [400.0, 100.0, 100.0], [1.0, 1.0, 1.0]])
+
+
+def test_smoothstep() -> None:
+    x = np.array([-1.0, 0.0, 0.25, 0.5, 1.0, 2.0, np.nan])
+    np.testing.assert_allclose(smoothstep(x), [0, 0, 0.15625, 0.5, 1, 1, 0])
+
+
+def test_angle_weights_are_the_cosine_masked_by_visibility() -> None:
+    cos = COS.copy()
+    cos[0, 1] = -0.3  # back-facing but flagged visible: weight 0, never negative
+    w = blend_weights(_vis(visible=VISIBLE, cos_angle=cos), "angle")
+    np.testing.assert_array_equal(w, np.where(VISIBLE, np.maximum(cos, 0), 0.0))
+
+
+def test_average_weights_are_one_where_visible() -> None:
+    w = blend_weights(_vis(visible=VISIBLE, cos_angle=COS), "average")
+    np.testing.assert_array_equal(w, VISIBLE.astype(float))
+
+
+def test_best_weights_pick_the_largest_cos_times_footprint() -> None:
+    w = blend_weights(_vis(visible=VISIBLE, cos_angle=COS, footprint=FOOT), "best")
+    # Row 0: 0.9*100=90 vs 0.5*300=150 (photo 2 is not visible): photo 1. Row 1: 80 vs 60.
+    np.testing.assert_array_equal(w, [[0, 1, 0], [1, 0, 0], [0, 0, 0]])
+
+
+def test_smooth_weights_formula() -> None:
+    border = np.array([[100.0, 5.0, 100.0], [10.0, 100.0, -1.0], [100.0, 100.0, 100.0]])
+    occl = np.array([[64.0, 64.0, 64.0], [0.0, 64.0, 15.0], [64.0, 64.0, 64.0]])
+    vis = _vis(
+        visible=VISIBLE,
+        cos_angle=COS,
+        footprint=FOOT,
+        border_distance=border,
+        occlusion_distance=occl,
+    )
+    w = blend_weights(vis, "smooth", feather_px=20.0)
+    s = smoothstep(border / 20.0) * smoothstep(occl / 20.0)
+    np.testing.assert_allclose(w, np.where(VISIBLE, COS * FOOT**2 * s, 0.0))
+    assert w[0, 0] == pytest.approx(0.9 * 100.0**2)  # far from borders and edges: cos f^2
+    assert w[0, 1] == pytest.approx(0.5 * 300.0**2 * smoothstep(np.array(0.25)))
+    assert w[1, 0] == 0.0  # on an occlusion edge
+    assert w[1, 2] == 0.0  # outside the image
+    # feather 0: no ramps
+    w0 = blend_weights(vis, "smooth", feather_px=0.0)
+    np.testing.assert_allclose(w0, np.where(VISIBLE, COS * FOOT**2, 0.0))
+
+
+def test_weight_errors() -> None:
+    vis = _vis(visible=VISIBLE)
+    with pytest.raises(ValidationError, match="`mode` must be one of smooth, angle, average, best"):
+        blend_weights(vis, "median")  # type: ignore[arg-type]
+    with pytest.raises(ValidationError, match="`feather_px` must be a finite number >= 0 px"):
+        blend_weights(vis, feather_px=-1.0)
+    bad = _vis(visible=VISIBLE, cos_angle=np.ones((3, 2)))
+    with pytest.raises(ValidationError, match=r"`vis.cos_angle` must have shape \(3, 3\)"):
+        blend_weights(bad, "angle")
+
+
+def test_blend_is_the_weighted_mean_of_eq_2_17() -> None:
+    colours = np.array(
+        [
+            [[10.0, 20.0, 30.0], [30.0, 40.0, 50.0], [np.nan] * 3],
+            [[100.0, 0.0, 0.0], [np.nan] * 3, [200.0, 0.0, 0.0]],
+            [[np.nan] * 3] * 3,
+        ]
+    )
+    weights = np.array([[1.0, 3.0, 0.0], [2.0, 0.0, 2.0], [0.0, 0.0, 0.0]])
+    out, seen = blend(colours, weights)
+    np.testing.assert_allclose(out[0], [25.0, 35.0, 45.0])
+    np.testing.assert_allclose(out[1], [150.0, 0.0, 0.0])
+    np.testing.assert_array_equal(seen, [True, True, False])
+    assert np.isnan(out[2]).all()
+    with pytest.raises(ValidationError, match=r"`colours` are NaN at 2 \(sample, photo\) pairs"):
+        blend(colours, weights + np.array([0.0, 0.0, 1.0]))
+    with pytest.raises(ValidationError, match="`weights` must be >= 0"):
+        blend(colours, -weights)
+
+
+def test_smooth_blend_has_no_seam_where_a_photo_ends() -> None:
+    """Samples along a line cross the right border of photo 1 at x = 50 px; photo 0 sees them
+    all. The photos disagree by 20 DN. The colour may change from one sample to the next
+    (1 px apart) by 10 DN with ``angle`` weights (a seam) but by less than 1.5 DN with
+    ``smooth`` weights (a 20 px ramp)."""
+    x = np.arange(0.0, 100.0)
+    n = len(x)
+    visible = np.column_stack([np.ones(n, bool), x < 50])
+    border = np.column_stack([np.full(n, 100.0), 50.0 - x])
+    vis = _vis(visible=visible, border_distance=border)
+    colours = np.zeros((n, 2, 3))
+    colours[:, 0] = 100.0
+    colours[:, 1] = np.where(visible[:, 1, None], 120.0, np.nan)
+    steps = {}
+    for mode in ("angle", "smooth"):
+        out, seen = blend(colours, blend_weights(vis, mode))
+        assert seen.all()
+        steps[mode] = float(np.abs(np.diff(out[:, 0])).max())
+    assert steps["angle"] == pytest.approx(10.0)
+    assert steps["smooth"] < 1.5
+
+
+def test_seed_setup_psnr_per_mode_with_and_without_correction() -> None:
+    """Seed 002's set-up (face, five photos, gains 0.8 to 1.2, per-photo gamma and white
+    balance, flat light so that the reference photo shows the albedo): per-vertex colour
+    against the true albedo, after radiometric correction, >= 35 dB with the default
+    weights; without correction it is lower. The unseen vertices (on the face's rim, where
+    every photo's weight falls to 0 at the mesh's outline) are filled from their neighbours;
+    the PSNR is over all vertices."""
+    scene, mesh, photos = seed_setup()
+    vis = true_visibility(scene, mesh, photos.cameras)
+    raw = sample_colours(photos.images, vis)
+    truth = np.asarray(mesh.vertex_colors, dtype=float)
+    radio = radiometric_gains(raw, blend_weights(vis, "smooth"))
+    corrected = apply_radiometric(raw, radio)
+    table = {}
+    for mode in WEIGHT_MODES:
+        w = blend_weights(vis, mode)
+        row = []
+        for colours in (raw, corrected):
+            out, seen = blend(colours, w)
+            filled, _ = fill_unseen(mesh, out, seen)
+            row.append(psnr(filled, truth))
+        table[mode] = row
+    print("\nPSNR vs albedo (dB), without / with radiometric correction:")
+    for mode, (before, after) in table.items():
+        print(f"  {mode:8s} {before:6.2f} {after:6.2f}")
+    print(f"  rms between photos {radio.rms_before:.2f} -> {radio.rms_after:.2f} DN")
+    assert table["smooth"][1] >= 35.0
+    for mode in WEIGHT_MODES:
+        assert table[mode][0] < table[mode][1] - 3.0
+    # The default beats the seed's angle weights and the classic average / best photo.
+    assert table["smooth"][1] > max(table[m][1] for m in ("angle", "average", "best"))
+
+
+def _away_from_other_parts(mesh: Mesh, distance: float) -> np.ndarray:
+    """(n,) bool: the vertex is farther than ``distance`` from every vertex of another part
+    (the albedo jumps where parts touch; bilinear lookup blurs that by a pixel)."""
+    part = mesh.vertex_attributes["part"]
+    far = np.ones(mesh.n_vertices, dtype=bool)
+    for p in np.unique(part):
+        others = np.flatnonzero(part != p)
+        d, _ = cKDTree(mesh.vertices[part == p]).query(mesh.vertices[others])
+        far[others[d < distance]] = False
+    return far
+
+
+def test_no_vertex_coloured_from_a_photo_that_cannot_see_it() -> None:
+    """A self-occluding scene (a sphere and a box on the ground): the weights are zero exactly
+    where ground-truth visibility is false, in every mode. The vertices that some photo has
+    in frame and front-facing but occluded (ground behind the objects) are coloured as well
+    as the rest of the scene, and far better than with a visibility that ignores occlusion,
+    which colours them from the occluder."""
+    full = default_scene()
+    scene = Scene((Ground(radius=0.4), full.parts[2], full.parts[3]))
+    mesh = scene.mesh(0.005, ground_resolution=0.005)
+    cams = default_photo_cameras(scene, n_photos=5)
+    photos = photo_set(scene, cams, gains=GAINS, gammas=(1.0,) * 5, lighting=FLAT, seed=5)
+    vis = true_visibility(scene, mesh, cams)
+    naive = true_visibility(scene, mesh, cams, occlusion=False)
+    occluded = naive.visible & ~vis.visible
+    assert occluded.sum() > 3000  # the test needs real self-occlusion
+    for mode in WEIGHT_MODES:
+        assert not (blend_weights(vis, mode)[~vis.visible] > 0).any()
+        assert (blend_weights(naive, mode)[~vis.visible] > 0).sum() > 1000
+    truth = np.asarray(mesh.vertex_colors, dtype=float)
+    rows = occluded.any(axis=1) & vis.visible.any(axis=1) & _away_from_other_parts(mesh, 0.01)
+    assert rows.sum() > 1000
+    results = {}
+    for name, v in (("visibility", vis), ("naive", naive)):
+        raw = sample_colours(photos.images, v)
+        corrected = apply_radiometric(raw, radiometric_gains(raw, blend_weights(v, "smooth")))
+        for mode in WEIGHT_MODES:
+            out, seen = blend(corrected, blend_weights(v, mode))
+            assert seen[rows].mean() > 0.97
+            keep = rows & seen
+            results[name, mode] = psnr(out[keep], truth[keep])
+    print("\nPSNR (dB) of the vertices hidden from some photo, true vs occlusion-blind visibility:")
+    for mode in WEIGHT_MODES:
+        print(f"  {mode:8s} {results['visibility', mode]:6.2f} {results['naive', mode]:6.2f}")
+    for mode in WEIGHT_MODES:
+        assert results["visibility", mode] > 32.0
+        assert results["naive", mode] < results["visibility", mode] - 7.0
