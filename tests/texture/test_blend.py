@@ -9,7 +9,13 @@ from scipy.spatial import cKDTree
 from meshwright.core.errors import ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.synth import Ground, Scene, default_photo_cameras, default_scene, photo_set
-from meshwright.texture.blend import WEIGHT_MODES, blend, blend_weights, smoothstep
+from meshwright.texture.blend import (
+    WEIGHT_MODES,
+    blend,
+    blend_weights,
+    drop_clipped,
+    smoothstep,
+)
 from meshwright.texture.colours import sample_colours
 from meshwright.texture.fill import fill_unseen
 from meshwright.texture.radiometric import apply_radiometric, radiometric_gains
@@ -110,6 +116,20 @@ def test_blend_is_the_weighted_mean_of_eq_2_17() -> None:
         blend(colours, weights + np.array([0.0, 0.0, 1.0]))
     with pytest.raises(ValidationError, match="`weights` must be >= 0"):
         blend(colours, -weights)
+
+
+def test_drop_clipped_keeps_a_clipped_colour_only_when_nothing_better_exists() -> None:
+    colours = np.array(
+        [
+            [[255.0, 100.0, 90.0], [230.0, 90.0, 80.0], [np.nan] * 3],
+            [[255.0, 100.0, 90.0], [np.nan] * 3, [np.nan] * 3],
+            [[0.0, 10.0, 10.0], [5.0, 12.0, 12.0], [255.0, 255.0, 255.0]],
+        ]
+    )
+    weights = np.array([[1.0, 0.5, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
+    out = drop_clipped(colours, weights)
+    np.testing.assert_array_equal(out, [[0.0, 0.5, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    np.testing.assert_array_equal(weights[0], [1.0, 0.5, 0.0])  # the input is not changed
 
 
 def test_smooth_blend_has_no_seam_where_a_photo_ends() -> None:

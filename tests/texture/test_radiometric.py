@@ -179,3 +179,13 @@ def test_seed_setup_exposures_recovered(model: str) -> None:
         np.testing.assert_allclose(
             radio.exponents, np.repeat(photos.gammas[:, None], 3, axis=1), rtol=0.01
         )
+
+
+def test_problems_flag_photos_that_do_not_agree() -> None:
+    colours, weights, _ = _synthetic(n=2000, seed=7)
+    assert radiometric_gains(colours, weights).problems == ()
+    rng = np.random.default_rng(7)
+    noise = np.where(np.isfinite(colours), rng.uniform(0, 255, colours.shape), np.nan)
+    problems = radiometric_gains(noise, weights).problems
+    assert len(problems) == 3
+    assert problems[0].startswith("photo 1: implausible gains")

@@ -37,7 +37,7 @@ from meshwright.core.checks import check_array
 from meshwright.core.errors import ValidationError
 from meshwright.texture.colours import VisibilityFields, visibility_shape
 
-__all__ = ["WEIGHT_MODES", "WeightMode", "blend", "blend_weights", "smoothstep"]
+__all__ = ["WEIGHT_MODES", "WeightMode", "blend", "blend_weights", "drop_clipped", "smoothstep"]
 
 WeightMode = Literal["smooth", "angle", "average", "best"]
 WEIGHT_MODES: tuple[str, ...] = ("smooth", "angle", "average", "best")
@@ -100,6 +100,36 @@ def blend_weights(
         occlusion = _field(vis, "occlusion_distance", n, k)
         weight = weight * smoothstep(border / feather) * smoothstep(occlusion / feather)
     return np.where(visible, weight, 0.0)
+
+
+def drop_clipped(
+    colours: np.ndarray, weights: np.ndarray, *, low: float = 0.5, high: float = 254.5
+) -> np.ndarray:
+    """Weights without the clipped colours of a sample that some photo sees unclipped.
+
+    A saturated (or black) value says only that the true colour lies beyond the photo's
+    range; after radiometric correction it is wrong. Where another photo with a positive
+    weight sees the sample unclipped, the clipped photo's weight becomes 0; where all
+    photos clip it, the weights stay (a clipped colour beats none).
+
+    Args:
+        colours: (n, k, 3) float64 colours (digital numbers, as sampled, before correction).
+        weights: (n, k) float64 weights >= 0.
+        low, high: values at or below ``low`` / at or above ``high`` in any channel count
+            as clipped.
+
+    Returns:
+        (n, k) float64 weights.
+    """
+    c = np.asarray(colours, dtype=np.float64)
+    if c.ndim != 3 or c.shape[2] != 3:
+        raise ValidationError(f"`colours` must have shape (n, k, 3), got {tuple(c.shape)}")
+    w = np.array(check_array(weights, "weights", shape=c.shape[:2], dtype=np.float64))
+    with np.errstate(invalid="ignore"):
+        clipped = ((c <= low) | (c >= high)).any(axis=2) & (w > 0)
+    good = (w > 0) & ~clipped
+    w[clipped & good.any(axis=1, keepdims=True)] = 0.0
+    return w
 
 
 def blend(colours: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

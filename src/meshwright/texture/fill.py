@@ -28,6 +28,7 @@ from scipy.sparse.linalg import spsolve
 from meshwright.core.checks import check_array
 from meshwright.core.errors import ValidationError
 from meshwright.core.mesh import Mesh
+from meshwright.surface.topology import vertex_adjacency
 
 __all__ = ["DEFAULT_FILL", "fill_unseen"]
 
@@ -47,26 +48,16 @@ def _fill_colour(value: Sequence[int] | None) -> np.ndarray | None:
 
 
 def _edge_weights(mesh: Mesh) -> sp.csr_matrix:
-    """(n, n) symmetric matrix of inverse edge lengths (0 for zero-length edges)."""
-    n = mesh.n_vertices
-    f = mesh.faces
-    a = f.reshape(-1)
-    b = f[:, [1, 2, 0]].reshape(-1)
-    keep = a != b
-    a, b = a[keep], b[keep]
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    key = np.unique(lo * np.int64(n) + hi)
-    lo, hi = key // n, key % n
-    length = np.linalg.norm(mesh.vertices[lo] - mesh.vertices[hi], axis=1)
-    w = np.divide(1.0, length, out=np.zeros_like(length), where=length > 0)
+    """(n, n) symmetric CSR matrix of inverse edge lengths of the mesh's edges."""
+    adj = vertex_adjacency(mesh.faces, mesh.n_vertices)
+    rows = np.repeat(np.arange(mesh.n_vertices), np.diff(adj.indptr))
+    length = np.linalg.norm(mesh.vertices[rows] - mesh.vertices[adj.indices], axis=1)
     pos = length > 0
-    if pos.any() and (~pos).any():
-        w[~pos] = w[pos].max()  # coincident vertices: as strongly tied as the nearest pair
-    elif not pos.any():
-        w[:] = 1.0
-    rows = np.concatenate([lo, hi])
-    cols = np.concatenate([hi, lo])
-    return sp.csr_matrix((np.concatenate([w, w]), (rows, cols)), shape=(n, n))
+    w = np.divide(1.0, length, out=np.zeros_like(length), where=pos)
+    # Coincident vertices: as strongly tied as the closest distinct pair.
+    w[~pos] = w[pos].max() if pos.any() else 1.0
+    adj.data = w
+    return adj
 
 
 def fill_unseen(
@@ -111,18 +102,21 @@ def fill_unseen(
         return out, len(unseen)
     default = c[s].mean(axis=0) if s.any() else np.asarray(DEFAULT_FILL, dtype=np.float64)
     weights = _edge_weights(mesh)
-    _, label = connected_components(weights, directed=False)
-    has_seen = np.zeros(label.max() + 1, dtype=bool)
-    has_seen[label[s]] = True
-    reach = has_seen[label[unseen]]
+    rows = weights[unseen]
+    w_uu = rows[:, unseen]
+    w_us = rows[:, np.flatnonzero(s)]
+    # Connected parts of the unseen subgraph; a part that touches no seen vertex cannot be
+    # diffused into.
+    _, label = connected_components(w_uu, directed=False)
+    touches = np.zeros(label.max() + 1 if len(label) else 0, dtype=bool)
+    touches[label[np.asarray(w_us.sum(axis=1)).ravel() > 0]] = True
+    reach = touches[label]
     out[unseen[~reach]] = default
-    solve = unseen[reach]
-    if len(solve):
-        known = np.flatnonzero(s)
-        degree = np.asarray(weights.sum(axis=1)).ravel()
-        lap = sp.diags(degree) - weights
-        lap_uu = lap[solve][:, solve].tocsc()
-        rhs = -(lap[solve][:, known] @ c[known])
+    if reach.any():
+        sel = np.flatnonzero(reach)
+        degree = np.asarray(rows.sum(axis=1)).ravel()[sel]
+        lap_uu = (sp.diags(degree) - w_uu[sel][:, sel]).tocsc()
+        rhs = w_us[sel] @ c[s]
         x = spsolve(lap_uu, rhs)
-        out[solve] = np.clip(np.asarray(x).reshape(len(solve), 3), 0.0, 255.0)
+        out[unseen[sel]] = np.clip(np.asarray(x).reshape(len(sel), 3), 0.0, 255.0)
     return out, len(unseen)

@@ -120,6 +120,30 @@ class Radiometric:
     def n_photos(self) -> int:
         return int(self.gains.shape[0])
 
+    @property
+    def problems(self) -> tuple[str, ...]:
+        """Reasons not to trust the correction (empty when it looks sound): photos that share
+        no samples with the reference, implausible gains (outside 0.2 to 5) or exponents
+        (outside 0.3 to 3), a correction that does not reduce the disagreement."""
+        out = []
+        for i in np.flatnonzero(~self.connected):
+            out.append(f"photo {i} shares no surface with the reference photo: not corrected")
+        for i in np.flatnonzero(np.any((self.gains < 0.2) | (self.gains > 5.0), axis=1)):
+            out.append(
+                f"photo {i}: implausible gains {np.round(self.gains[i], 3).tolist()} "
+                "(do the photos show the same surface?)"
+            )
+        for i in np.flatnonzero(np.any((self.exponents < 0.3) | (self.exponents > 3.0), axis=1)):
+            out.append(
+                f"photo {i}: implausible exponents {np.round(self.exponents[i], 3).tolist()}"
+            )
+        if self.n_shared and self.rms_after > self.rms_before:
+            out.append(
+                f"the correction raises the disagreement between photos "
+                f"({self.rms_before:.2f} -> {self.rms_after:.2f} DN)"
+            )
+        return tuple(out)
+
     def to_dict(self) -> dict[str, object]:
         """JSON-ready summary (lists of floats) for metrics files."""
         out: dict[str, object] = {
@@ -130,7 +154,9 @@ class Radiometric:
             "rms_before": round(self.rms_before, 4),
             "rms_after": round(self.rms_after, 4),
             "n_shared": self.n_shared,
+            "n_used": self.n_used,
             "connected": self.connected.tolist(),
+            "problems": list(self.problems),
         }
         if self.model == "matrix":
             out["matrices"] = self.matrices.round(6).tolist()
@@ -488,10 +514,15 @@ def _working(
     return np.where(valid, x, 0.0), np.where(valid, norm_w[:, :, None], 0.0), 1.0
 
 
-def _tukey(resid: np.ndarray, base: np.ndarray) -> np.ndarray:
-    """Tukey biweight factors (same shape as ``resid``), sigma from the median residual."""
+def _sigma(resid: np.ndarray, base: np.ndarray) -> float:
+    """Robust scale of absolute residuals (1.4826 x median over used observations), at least
+    0.25 digital numbers."""
     used = resid[base > 0]
-    sigma = max(1.4826 * float(np.median(used)) if len(used) else 0.0, 0.25)
+    return max(1.4826 * float(np.median(used)) if len(used) else 0.0, 0.25)
+
+
+def _tukey(resid: np.ndarray, sigma: float) -> np.ndarray:
+    """Tukey biweight factors of absolute residuals (same shape), ``c = 4.685 sigma``."""
     u = resid / (4.685 * sigma)
     return np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
 
@@ -531,7 +562,15 @@ def _refine(
         for ch in range(3):
             sc = scale if np.ndim(scale) == 0 else scale[:, :, ch]  # type: ignore[index]
             g[:, ch], c[:, ch] = _gauss_newton(
-                z[:, :, ch], base[:, :, ch], sc, g[:, ch], c[:, ch], free, model != "gain", robust
+                z[:, :, ch],
+                base[:, :, ch],
+                sc,
+                g[:, ch],
+                c[:, ch],
+                free,
+                model != "gain",
+                robust,
+                1.0 if model == "gamma" else 255.0,
             )
         a = np.stack([np.diag(row) for row in g])
     out = params.copy()
@@ -549,31 +588,40 @@ def _gauss_newton(
     free: list[int],
     offset: bool,
     robust: bool,
-    steps: int = 8,
+    o_unit: float,
+    steps: int = 10,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One channel: ``z_pi = g_i t_p + o_i``; (m, k) values and weights; (k,) g and o.
+    """One channel: ``z_pi = g_i t_p + o_i``; (m, k) values and weights; (k,) g and o;
+    ``o_unit`` the scale of the offsets (255 for digital numbers, 1 in log space).
 
-    Gauss-Newton on (t, g, o) with the t eliminated per sample; Tukey weights from the
-    residuals of the previous step. Returns the refined (k,) g and o."""
+    Gauss-Newton on (t, g, o) with the t eliminated per sample (variable projection: the
+    t are the exact optimum for the current transforms), step halving when a step does not
+    lower the cost, Tukey weights from the residuals of the previous step. Returns the
+    refined (k,) g and o."""
     m, k = z.shape
     q = 2 if offset else 1
     col = np.full(k, -1, dtype=np.int64)
     col[free] = np.arange(len(free))
     g, o = g.copy(), o.copy()
     weight = base.copy()
-    for step in range(steps):
-        # Sample colours given the transforms (exact: linear in t).
+
+    def profile(
+        g: np.ndarray, o: np.ndarray, weight: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         htt = (weight * g * g).sum(axis=1)
-        hpos = htt > 0
-        t = np.divide((weight * g * (z - o)).sum(axis=1), htt, out=np.zeros(m), where=hpos)
+        t = np.divide((weight * g * (z - o)).sum(axis=1), htt, out=np.zeros(m), where=htt > 0)
         r = z - g * t[:, None] - o
+        return t, r, htt, float(np.sum(weight * r * r))
+
+    t, r, htt, cost = profile(g, o, weight)
+    sigma = _sigma(np.abs(r * scale), base)  # the scale stays that of the start
+    for step in range(steps):
         if step and robust:
-            weight = base * _tukey(np.abs(r * scale), base)
-            htt = (weight * g * g).sum(axis=1)
-            hpos = htt > 0
-        # Normal equations in (t, theta); J = d(prediction) / d(unknowns).
+            weight = base * _tukey(np.abs(r * scale), sigma)
+            t, r, htt, cost = profile(g, o, weight)
+        # Normal equations in (t, theta) with J = d(prediction) / d(unknowns); t eliminated.
         n_theta = q * len(free)
-        e = np.zeros((m, n_theta))  # H_t,theta
+        e = np.zeros((m, n_theta))  # the (t, theta) block
         u = np.zeros((n_theta, n_theta))
         b_theta = np.zeros(n_theta)
         for i in free:
@@ -588,7 +636,7 @@ def _gauss_newton(
                 u[j + 1, j + 1] = np.sum(wi)
                 b_theta[j + 1] = np.sum(wi * r[:, i])
         b_t = (weight * g * r).sum(axis=1)
-        inv = np.divide(1.0, htt, out=np.zeros(m), where=hpos)
+        inv = np.divide(1.0, htt, out=np.zeros(m), where=htt > 0)
         schur = u - e.T @ (e * inv[:, None])
         rhs = b_theta - e.T @ (b_t * inv)
         schur[np.diag_indices_from(schur)] += 1e-12 * max(float(np.trace(schur)), 1e-300)
@@ -596,12 +644,21 @@ def _gauss_newton(
             delta = np.linalg.solve(schur, rhs)
         except np.linalg.LinAlgError:
             break
-        for i in free:
-            j = q * col[i]
-            g[i] += delta[j]
-            if offset:
-                o[i] += delta[j + 1]
-        if np.abs(delta).max() < 1e-10:
+        step_g = np.zeros(k)
+        step_o = np.zeros(k)
+        step_g[free] = delta[0::q]
+        if offset:
+            step_o[free] = delta[1::q]
+        for _ in range(8):
+            trial = profile(g + step_g, o + step_o, weight)
+            if trial[3] <= cost:
+                break
+            step_g, step_o = 0.5 * step_g, 0.5 * step_o
+        else:
+            break  # no step lowers the cost: converged (or stuck)
+        g, o = g + step_g, o + step_o
+        t, r, htt, cost = trial
+        if max(np.abs(step_g).max(), np.abs(step_o).max() / o_unit) < 1e-5:
             break
     return g, o
 
@@ -620,6 +677,7 @@ def _alternate(
     fits, with Tukey weights. Returns refined (k, 3, 3) A and (k, 3) c."""
     a, c = a.copy(), c.copy()
     weight = base.copy()
+    sigma: float | None = None
     for _ in range(steps):
         aw = np.einsum("kji,nkj->nkij", a, weight)  # A^T diag(W)
         normal = np.einsum("nkij,kjl->nil", aw, a) + 1e-12 * np.eye(3)
@@ -635,8 +693,11 @@ def _alternate(
                     sol = np.linalg.solve(normal_i, feat.T @ (wi * z[:, i, ch]))
                     a[i, ch], c[i, ch] = sol[:3], sol[3]
         pred = np.einsum("kij,nj->nki", a, t) + c[None]
+        resid = np.abs((z - pred) * scale)
+        if sigma is None:
+            sigma = _sigma(resid, base)  # the scale stays that of the start
         if robust:
-            weight = base * _tukey(np.abs((z - pred) * scale), base)
+            weight = base * _tukey(resid, sigma)
         change = max(float(np.abs(a - a_old).max()), float(np.abs(c - c_old).max()) / 255.0)
         if change < 1e-6:
             break
