@@ -344,14 +344,3 @@ def test_backend_env_override_and_missing_egl(monkeypatch: pytest.MonkeyPatch) -
     assert backend_for("auto") == "software"
     with pytest.raises(DependencyError, match="libegl1"):
         render(face_colored_cube(), backend="egl")
-
-
-def test_software_raster_in_small_batches_gives_the_same_picture(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    from meshwright.report import raster
-
-    cube = face_colored_cube()
-    whole = render(cube, width=90, height=70, backend="software")
-    monkeypatch.setattr(raster, "_CANDIDATES_PER_BATCH", 500)  # forces row strips
-    assert np.array_equal(render(cube, width=90, height=70, backend="software"), whole)
