@@ -75,9 +75,16 @@ def test_smooth_weights_formula() -> None:
         border_distance=border,
         occlusion_distance=occl,
     )
-    w = blend_weights(vis, "smooth", feather_px=20.0)
+    w = blend_weights(vis, "smooth", feather_px=20.0, edge_margin_px=0.0)
     s = smoothstep(border / 20.0) * smoothstep(occl / 20.0)
     np.testing.assert_allclose(w, np.where(VISIBLE, COS * FOOT**2 * s, 0.0))
+    # The default margin: 0 within 1 px of an occlusion edge, the ramp starts there.
+    wm = blend_weights(vis, "smooth")
+    sm = smoothstep(border / 20.0) * smoothstep((occl - 1.0) / 20.0)
+    np.testing.assert_allclose(wm, np.where(VISIBLE, COS * FOOT**2 * sm, 0.0))
+    near = _vis(visible=VISIBLE, occlusion_distance=np.full((3, 3), 0.9))
+    assert not blend_weights(near).any()
+    assert blend_weights(near, edge_margin_px=0.5)[VISIBLE].all()
     assert w[0, 0] == pytest.approx(0.9 * 100.0**2)  # far from borders and edges: cos f^2
     assert w[0, 1] == pytest.approx(0.5 * 300.0**2 * smoothstep(np.array(0.25)))
     assert w[1, 0] == 0.0  # on an occlusion edge
@@ -93,6 +100,8 @@ def test_weight_errors() -> None:
         blend_weights(vis, "median")  # type: ignore[arg-type]
     with pytest.raises(ValidationError, match="`feather_px` must be a finite number >= 0 px"):
         blend_weights(vis, feather_px=-1.0)
+    with pytest.raises(ValidationError, match="`edge_margin_px` must be a finite number >= 0"):
+        blend_weights(vis, edge_margin_px=float("nan"))
     bad = _vis(visible=VISIBLE, cos_angle=np.ones((3, 2)))
     with pytest.raises(ValidationError, match=r"`vis.cos_angle` must have shape \(3, 3\)"):
         blend_weights(bad, "angle")

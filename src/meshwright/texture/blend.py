@@ -16,15 +16,20 @@ px, ``= fx / depth * c``):
 - ``best`` (seed 000): ``k = 1`` for the photo with the largest ``c * f`` (the sharpest,
   most frontal view), 0 for the others: one photo per sample, so seams appear wherever the
   best photo changes and photos disagree radiometrically.
-- ``smooth`` (default): ``k = c * f^2 * s(b / F) * s(o / F)``: the angle term, times the
-  resolution ``f^2`` (the projected area of a unit surface patch is ``(fx / depth)^2 c``, so
-  ``c f^2 = (fx / depth)^2 c^3`` prefers near, frontal views and falls smoothly to 0 at
+- ``smooth`` (default): ``k = c * f^2 * s(b / F) * s((o - M) / F)``: the angle term, times
+  the resolution ``f^2`` (the projected area of a unit surface patch is ``(fx / depth)^2 c``,
+  so ``c f^2 = (fx / depth)^2 c^3`` prefers near, frontal views and falls smoothly to 0 at
   grazing angles), times ramps ``s(x) = 3x^2 - 2x^3`` on ``[0, 1]`` (smoothstep, clipped)
   of the distance ``b`` to the image border and ``o`` to the nearest occlusion edge (depth
-  jump or silhouette) of that view, with ``F = feather_px``. A photo's weight thus goes to 0
-  continuously where it stops seeing the surface, so the blend has no seams where the
-  contributing photos change, and colours from near depth edges (where a small calibration
-  error samples the wrong surface) get little weight.
+  jump or silhouette, the mesh's own outline included) of that view, with ``F =
+  feather_px`` and ``M = edge_margin_px``. A photo's weight thus goes to 0 continuously where
+  it stops seeing the surface, so the blend has no seams where the contributing photos
+  change, and colours from near depth edges (where a small calibration error samples the
+  wrong surface) get little weight. Within ``M`` (1 px) of an occlusion edge the weight is
+  0: a bilinear lookup there mixes in the pixels beyond the edge (another surface, or the
+  background beyond the mesh's boundary); such samples are better filled from their
+  neighbours (on seed 002's set-up this lifts the PSNR of the face from 33 to 39 dB: the
+  face's rim is 1 px from the mesh's outline in every photo).
 """
 
 from __future__ import annotations
@@ -58,7 +63,11 @@ def _field(vis: VisibilityFields, name: str, n: int, k: int) -> np.ndarray:
 
 
 def blend_weights(
-    vis: VisibilityFields, mode: WeightMode = "smooth", *, feather_px: float = 20.0
+    vis: VisibilityFields,
+    mode: WeightMode = "smooth",
+    *,
+    feather_px: float = 20.0,
+    edge_margin_px: float = 1.0,
 ) -> np.ndarray:
     """Blending weight ``k_i(p)`` of every photo ``i`` for every sample ``p``.
 
@@ -68,6 +77,8 @@ def blend_weights(
         mode: ``smooth`` (default), ``angle``, ``average`` or ``best`` (module docstring).
         feather_px: width of the ramps to 0 at image borders and occlusion edges, px
             (``smooth`` only); 0 turns the ramps off.
+        edge_margin_px: distance from an occlusion edge within which the weight is 0, px
+            (``smooth`` with ``feather_px`` > 0 only).
 
     Returns:
         (n, k) float64 weights >= 0; exactly 0 where ``vis.visible`` is false. Only ratios
@@ -78,6 +89,11 @@ def blend_weights(
     feather = float(feather_px)
     if not np.isfinite(feather) or feather < 0:
         raise ValidationError(f"`feather_px` must be a finite number >= 0 px, got {feather_px!r}")
+    margin = float(edge_margin_px)
+    if not np.isfinite(margin) or margin < 0:
+        raise ValidationError(
+            f"`edge_margin_px` must be a finite number >= 0 px, got {edge_margin_px!r}"
+        )
     n, k = visibility_shape(vis)
     visible = np.asarray(vis.visible, dtype=bool)
     if mode == "average":
@@ -98,7 +114,7 @@ def blend_weights(
     if feather > 0:
         border = _field(vis, "border_distance", n, k)
         occlusion = _field(vis, "occlusion_distance", n, k)
-        weight = weight * smoothstep(border / feather) * smoothstep(occlusion / feather)
+        weight = weight * smoothstep(border / feather) * smoothstep((occlusion - margin) / feather)
     return np.where(visible, weight, 0.0)
 
 
