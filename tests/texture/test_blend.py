@@ -19,7 +19,16 @@ from meshwright.texture.blend import (
 from meshwright.texture.colours import sample_colours
 from meshwright.texture.fill import fill_unseen
 from meshwright.texture.radiometric import apply_radiometric, radiometric_gains
-from tests.texture.truth import FLAT, GAINS, TrueVisibility, psnr, seed_setup, true_visibility
+from meshwright.texture.visibility import visibility
+from tests.texture.truth import (
+    FLAT,
+    GAINS,
+    TrueVisibility,
+    psnr,
+    seed_setup,
+    true_visibility,
+    visible_surface,
+)
 
 
 def _vis(**fields: np.ndarray) -> TrueVisibility:
@@ -163,18 +172,20 @@ def test_smooth_blend_has_no_seam_where_a_photo_ends() -> None:
     assert steps["smooth"] < 1.5
 
 
-def test_seed_setup_psnr_per_mode_with_and_without_correction() -> None:
+@pytest.mark.parametrize("method", ["zbuffer", "raycast"])
+def test_seed_setup_psnr_per_mode_with_and_without_correction(method: str) -> None:
     """Seed 002's set-up (face, five photos, gains 0.8 to 1.2, per-photo gamma and white
-    balance, flat light so that the reference photo shows the albedo): per-vertex colour
-    against the true albedo, after radiometric correction, >= 35 dB with the default
-    weights; without correction it is lower. The unseen vertices (on the face's rim, where
-    every photo's weight falls to 0 at the mesh's outline) are filled from their neighbours;
-    the PSNR is over all vertices."""
-    scene, mesh, photos = seed_setup()
-    vis = true_visibility(scene, mesh, photos.cameras)
+    balance, flat light so that the reference photo shows the albedo), with the texture
+    layer's visibility: per-vertex colour against the true albedo, after radiometric
+    correction, >= 35 dB with the default weights; without correction it is lower. The
+    unseen vertices (on the face's rim, 1 px from the mesh's outline in every photo) are
+    filled from their neighbours; the PSNR is over all vertices."""
+    _, mesh, photos = seed_setup()
+    vis = visibility(mesh, photos.cameras, method=method)
     raw = sample_colours(photos.images, vis)
     truth = np.asarray(mesh.vertex_colors, dtype=float)
     radio = radiometric_gains(raw, blend_weights(vis, "smooth"))
+    assert radio.problems == ()
     corrected = apply_radiometric(raw, radio)
     table = {}
     for mode in WEIGHT_MODES:
@@ -182,18 +193,19 @@ def test_seed_setup_psnr_per_mode_with_and_without_correction() -> None:
         row = []
         for colours in (raw, corrected):
             out, seen = blend(colours, w)
-            filled, _ = fill_unseen(mesh, out, seen)
+            filled, n_filled = fill_unseen(mesh, out, seen)
             row.append(psnr(filled, truth))
-        table[mode] = row
-    print("\nPSNR vs albedo (dB), without / with radiometric correction:")
-    for mode, (before, after) in table.items():
-        print(f"  {mode:8s} {before:6.2f} {after:6.2f}")
+        table[mode] = (*row, n_filled)
+    print(f"\nPSNR vs albedo (dB) with {method} visibility, without / with correction, filled:")
+    for mode, (before, after, n_filled) in table.items():
+        print(f"  {mode:8s} {before:6.2f} {after:6.2f} {n_filled:5d}")
     print(f"  rms between photos {radio.rms_before:.2f} -> {radio.rms_after:.2f} DN")
     assert table["smooth"][1] >= 35.0
     for mode in WEIGHT_MODES:
         assert table[mode][0] < table[mode][1] - 3.0
     # The default beats the seed's angle weights and the classic average / best photo.
     assert table["smooth"][1] > max(table[m][1] for m in ("angle", "average", "best"))
+    assert 0 < table["smooth"][2] < 0.1 * mesh.n_vertices
 
 
 def _away_from_other_parts(mesh: Mesh, distance: float) -> np.ndarray:
@@ -208,26 +220,38 @@ def _away_from_other_parts(mesh: Mesh, distance: float) -> np.ndarray:
     return far
 
 
-def test_no_vertex_coloured_from_a_photo_that_cannot_see_it() -> None:
-    """A self-occluding scene (a sphere and a box on the ground): the weights are zero exactly
-    where ground-truth visibility is false, in every mode. The vertices that some photo has
-    in frame and front-facing but occluded (ground behind the objects) are coloured as well
-    as the rest of the scene, and far better than with a visibility that ignores occlusion,
-    which colours them from the occluder."""
+@pytest.mark.parametrize("method", ["zbuffer", "raycast"])
+def test_no_vertex_coloured_from_a_photo_that_cannot_see_it(method: str) -> None:
+    """A self-occluding scene (a sphere and a box on the ground): with the texture layer's
+    visibility, the weights are zero wherever exact ground-truth visibility is false, in
+    every mode, except where two parts touch (within the depth tolerance, 2 x the median
+    edge = 1 cm, of each other) and, in the modes without edge ramps, on the exact
+    silhouette of the sphere. The vertices that some photo has in frame and front-facing
+    but occluded (ground behind the objects) are coloured as well as the rest of the scene,
+    and far better than with a visibility that ignores occlusion (which colours them from
+    the occluder)."""
     full = default_scene()
     scene = Scene((Ground(radius=0.4), full.parts[2], full.parts[3]))
-    mesh = scene.mesh(0.005, ground_resolution=0.005)
+    mesh = visible_surface(scene, scene.mesh(0.005, ground_resolution=0.005))
     cams = default_photo_cameras(scene, n_photos=5)
     photos = photo_set(scene, cams, gains=GAINS, gammas=(1.0,) * 5, lighting=FLAT, seed=5)
-    vis = true_visibility(scene, mesh, cams)
+    truth_vis = true_visibility(scene, mesh, cams)
     naive = true_visibility(scene, mesh, cams, occlusion=False)
-    occluded = naive.visible & ~vis.visible
+    vis = visibility(mesh, cams, method=method)
+    occluded = naive.visible & ~truth_vis.visible
     assert occluded.sum() > 3000  # the test needs real self-occlusion
+    away = _away_from_other_parts(mesh, 0.01)
     for mode in WEIGHT_MODES:
-        assert not (blend_weights(vis, mode)[~vis.visible] > 0).any()
-        assert (blend_weights(naive, mode)[~vis.visible] > 0).sum() > 1000
+        wrong = (blend_weights(vis, mode) > 0) & ~truth_vis.visible
+        assert wrong.sum() < 10
+        # Away from contacts, only exactly at a silhouette (< 1 px: the polyhedral sphere is
+        # a little smaller than the true one), and never with the default weights.
+        assert not (wrong & away[:, None] & (vis.occlusion_distance >= 1.0)).any()
+        if mode == "smooth":
+            assert not wrong[away].any()
+        assert (blend_weights(naive, mode)[~truth_vis.visible] > 0).sum() > 1000
     truth = np.asarray(mesh.vertex_colors, dtype=float)
-    rows = occluded.any(axis=1) & vis.visible.any(axis=1) & _away_from_other_parts(mesh, 0.01)
+    rows = occluded.any(axis=1) & truth_vis.visible.any(axis=1) & away
     assert rows.sum() > 1000
     results = {}
     for name, v in (("visibility", vis), ("naive", naive)):
@@ -238,7 +262,7 @@ def test_no_vertex_coloured_from_a_photo_that_cannot_see_it() -> None:
             assert seen[rows].mean() > 0.97
             keep = rows & seen
             results[name, mode] = psnr(out[keep], truth[keep])
-    print("\nPSNR (dB) of the vertices hidden from some photo, true vs occlusion-blind visibility:")
+    print(f"\nPSNR (dB) of the vertices hidden from some photo, {method} vs occlusion-blind:")
     for mode in WEIGHT_MODES:
         print(f"  {mode:8s} {results['visibility', mode]:6.2f} {results['naive', mode]:6.2f}")
     for mode in WEIGHT_MODES:

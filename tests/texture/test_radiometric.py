@@ -10,7 +10,8 @@ from meshwright.core.errors import ValidationError
 from meshwright.texture.blend import blend_weights
 from meshwright.texture.colours import sample_colours
 from meshwright.texture.radiometric import apply_radiometric, radiometric_gains
-from tests.texture.truth import seed_setup, true_visibility
+from meshwright.texture.visibility import visibility
+from tests.texture.truth import seed_setup
 
 GAIN = np.array([[1.0, 1.0, 1.0], [0.8, 0.85, 0.9], [1.2, 1.1, 1.15], [0.95, 1.05, 0.9]])
 OFFSET = np.array([[0.0, 0.0, 0.0], [5.0, -3.0, 2.0], [-4.0, 6.0, 0.0], [2.0, 2.0, -5.0]])
@@ -161,8 +162,8 @@ def test_seed_setup_exposures_recovered(model: str) -> None:
     """Seed 002's set-up with gamma 1 (exposure gain x white balance per channel): both models
     recover the inverse gains within 1 % from the vertices the photos share; with the
     photos' gammas (0.88 to 1.07), the gamma model recovers gains and gammas within 1 %."""
-    scene, mesh, photos = seed_setup(gammas=(1.0,) * 5)
-    vis = true_visibility(scene, mesh, photos.cameras)
+    _, mesh, photos = seed_setup(gammas=(1.0,) * 5)
+    vis = visibility(mesh, photos.cameras)
     colours = sample_colours(photos.images, vis)
     radio = radiometric_gains(colours, blend_weights(vis, "smooth"), model=model)
     true_gain = photos.gains[:, None] * photos.white_balance
@@ -170,8 +171,8 @@ def test_seed_setup_exposures_recovered(model: str) -> None:
     assert radio.n_shared > 3000
     assert radio.rms_after < 0.2 * radio.rms_before
     if model == "gamma":
-        scene, mesh, photos = seed_setup()
-        vis = true_visibility(scene, mesh, photos.cameras)
+        _, mesh, photos = seed_setup()
+        vis = visibility(mesh, photos.cameras)
         colours = sample_colours(photos.images, vis)
         radio = radiometric_gains(colours, blend_weights(vis, "smooth"), model=model)
         true_gain = photos.gains[:, None] * photos.white_balance

@@ -154,18 +154,7 @@ def seed_setup(
     """
     scene = face_scene()
     full = scene.mesh(resolution)
-    keep = full.face_attributes["part"] == scene.find("face")
-    used = np.unique(full.faces[keep])
-    index = np.full(full.n_vertices, -1, dtype=np.int64)
-    index[used] = np.arange(len(used))
-    assert full.vertex_colors is not None and full.vertex_normals is not None
-    mesh = Mesh(
-        full.vertices[used],
-        index[full.faces[keep]],
-        vertex_colors=full.vertex_colors[used],
-        vertex_normals=full.vertex_normals[used],
-        unit="m",
-    )
+    mesh = submesh(full, full.face_attributes["part"] == scene.find("face"))
     photos = photo_set(
         scene,
         default_photo_cameras(scene, n_photos=5),
@@ -175,6 +164,30 @@ def seed_setup(
         seed=3,
     )
     return scene, mesh, photos
+
+
+def submesh(mesh: Mesh, keep_faces: np.ndarray) -> Mesh:
+    """The faces ``keep_faces`` (m,) bool of a synth mesh and the vertices they use (with
+    their colours, normals and ``part`` labels)."""
+    used = np.unique(mesh.faces[keep_faces])
+    index = np.full(mesh.n_vertices, -1, dtype=np.int64)
+    index[used] = np.arange(len(used))
+    assert mesh.vertex_colors is not None and mesh.vertex_normals is not None
+    return Mesh(
+        mesh.vertices[used],
+        index[mesh.faces[keep_faces]],
+        vertex_colors=mesh.vertex_colors[used],
+        vertex_normals=mesh.vertex_normals[used],
+        vertex_attributes={"part": mesh.vertex_attributes["part"][used]},
+        unit="m",
+    )
+
+
+def visible_surface(scene: Scene, mesh: Mesh) -> Mesh:
+    """The scene mesh without the faces that touch a vertex hidden inside another part (the
+    ground disc under a box or a sphere): what a scan of the scene could contain."""
+    hidden = scene.hidden(mesh.vertices, mesh.vertex_attributes["part"])
+    return submesh(mesh, ~hidden[mesh.faces].any(axis=1))
 
 
 def psnr(colours: np.ndarray, truth: np.ndarray) -> float:
