@@ -3,7 +3,7 @@
 Run: ``.venv/bin/python benchmarks/bench_visibility.py [RESOLUTION]`` (default 0.00105 m:
 ~247k vertices, ~493k triangles of meshwright.synth's default scene; seed 002's face scan has
 261,760 vertices and ~485k triangles) with five 1162 x 778 photos (seed 002's set-up,
-``default_photo_cameras``). Prints the best-of-3 wall time of
+``default_photo_cameras``). Prints the best-of-3 wall time (and the CPU time) of
 :func:`meshwright.texture.visibility.visibility` per method, the depth-image rasterisation alone,
 the ray casting alone with Open3D's ``RaycastingScene`` and with trimesh's Embree binding on the
 same rays, and the agreement of each method with the analytic ground truth
@@ -29,6 +29,13 @@ def best_of(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
     return min(times), out
 
 
+def cpu_of(fn: Callable[[], Any]) -> float:
+    """CPU seconds of one call (all threads): a figure that a busy machine distorts less."""
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
+
+
 def main() -> None:
     from meshwright.geometry.raster import depth_buffer
     from meshwright.synth.photos import default_photo_cameras
@@ -45,8 +52,9 @@ def main() -> None:
     results = {}
     for method in ("zbuffer", "raycast"):
         t, vis = best_of(lambda m=method: visibility(mesh, cams, method=m))  # type: ignore[misc]
+        cpu = cpu_of(lambda m=method: visibility(mesh, cams, method=m))  # type: ignore[misc]
         results[method] = vis
-        print(f"  visibility {method:8s} {t:6.3f} s")
+        print(f"  visibility {method:8s} {t:6.3f} s wall, {cpu:6.3f} s CPU")
 
     def raster_all() -> None:
         for cam in cams:

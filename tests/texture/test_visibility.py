@@ -264,3 +264,18 @@ def test_default_tolerance_and_bad_input() -> None:
         visibility(mesh, [cam], depth_tolerance=0.0)
     with pytest.raises(ValidationError, match="SurfaceSamples"):
         visibility(mesh, [cam], mesh.vertices)  # type: ignore[arg-type]
+
+
+def test_map_coordinates_keep_their_precision() -> None:
+    """A scene 4,000 km from the origin (UTM-like): float32 ray casting would be off by ~0.25 m;
+    both methods give the same answer as at the origin."""
+    mesh = _scene_mesh()
+    cams = list(default_photo_cameras(default_scene()))[:2]
+    offset = np.array([512_345.0, 4_012_345.0, 250.0])
+    moved = mesh.replace(vertices=mesh.vertices + offset)
+    moved_cams = [c.replace(t=c.t - c.R @ offset) for c in cams]
+    for method in METHODS:
+        here = visibility(mesh, cams, method=method)
+        there = visibility(moved, moved_cams, method=method)
+        assert np.mean(here.visible == there.visible) > 0.9999
+        assert np.allclose(here.depth, there.depth, atol=1e-6)

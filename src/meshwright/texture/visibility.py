@@ -2,26 +2,32 @@
 analysis; seed 002 eq. 2.18 needs the viewing angle per vertex and photo).
 
 A sample ``p`` with unit normal ``n`` is visible in a camera when it lies in front of the camera,
-projects inside the image, faces the camera (``n . (C - p) / |C - p| > 0``) and no other part
-of the mesh lies between it and the projection centre ``C``. Two occlusion tests:
+projects inside the image (and, under lens distortion, not from beyond the fold-over of the
+distortion polynomial), faces the camera (``cos = n . (C - p) / |C - p| > 0``) and no other
+part of the mesh lies between it and the projection centre ``C``. Two occlusion tests:
 
 - ``"zbuffer"`` (default): the mesh's depth image per camera, from
   :func:`meshwright.geometry.raster.depth_buffer`: the vertices are projected with
   ``Camera.project`` (lens distortion included) and the triangles are rasterised between the
-  projected corners in pixel space (no undistortion of the photo is needed). A sample is
-  occluded when the nearest of the (up to) four depth pixels around its projected position is
-  nearer than its own camera depth by more than the tolerance. Taking the nearest of the four
-  is conservative at occlusion edges: a sample within a pixel of an occluder counts as hidden,
-  never the reverse.
+  projected corners in pixel space, so no photo is undistorted. Each of the 2 x 2 pixels
+  around the sample's projection is tested (conservative at occlusion edges: a sample within a
+  pixel behind an occluder's outline counts as hidden, never the reverse). A pixel is the
+  sample's own surface when it shows a face around the sample's vertex (or the sample's face
+  or one touching it); otherwise it hides the sample when its depth is nearer than both the
+  sample and the sample's tangent plane at that pixel by more than the tolerance. The tangent
+  plane keeps a grazing surface, whose depth changes a lot across one pixel, from hiding
+  itself; it is trusted for a depth drop of at most 6 z / f (a surface at ~76 deg), so samples
+  seen nearly edge-on (beyond ~85 deg) may come out hidden.
 - ``"raycast"``: a ray from the camera centre to each sample with Open3D's
-  ``RaycastingScene`` (Embree, multi-threaded C++; it measured ~1.6x faster than trimesh's
-  Embree binding on the same rays); visible when the first hit is no nearer than the sample
-  by more than the tolerance.
+  ``RaycastingScene`` (Embree, multi-threaded C++; measured ~2x faster than trimesh's Embree
+  binding on the same rays, benchmarks/bench_visibility.py); visible when the first hit is no
+  nearer than the sample by more than the tolerance.
 
-Depth tolerance: ``depth_tolerance`` (mesh unit) plus the depth the sample's own surface
-changes over the ~1.4 px reach of the z-buffer neighbourhood, ``1.5 z / f tan(angle)`` (the
-angle between normal and view ray, capped at ~84 deg), so that noisy and grazing surfaces do not
-speckle. The default, :func:`default_depth_tolerance`, is twice the median edge length.
+Tolerance: an occluder within ``depth_tolerance`` of the sample's tangent plane is taken for
+the sample's own (noisy) surface, i.e. ``depth_tolerance / cos`` along the ray (``cos``
+floored at 0.5, so at most twice the tolerance). The default, :func:`default_depth_tolerance`,
+is twice the median edge length: a plane with Gaussian noise of 0.3 edge lengths seen up to
+50 deg off its normal shows no speckle.
 
 Per sample and camera the result also carries what blending weights need
 (:func:`meshwright.texture.blend.blend_weights`): the viewing-angle cosine, the distance to
@@ -31,9 +37,12 @@ footprint (projected length of one mesh unit, ``fx / z * cos``).
 Occlusion edges: pixels of the depth image next to a neighbour (4-connected) whose depth
 differs by more than ``tolerance + 8 z / f`` (a jump that no surface tilted less than ~83 deg
 makes between neighbouring pixels), and covered pixels next to empty ones (the silhouette);
-distances are OpenCV's ``distanceTransform`` of that mask, capped at
+distances are OpenCV's ``distanceTransform`` (5 x 5 mask) of that mask, capped at
 :data:`OCCLUSION_DISTANCE_CAP` px and read bilinearly at the sample's pixel. Both methods take
-this from the z-buffer.
+them from the z-buffer.
+
+Cameras are processed in threads (the numba kernels release the GIL); the edge mask and the
+2 x 2 depth test are numba loops, as no library offers them.
 """
 
 from __future__ import annotations
@@ -383,22 +392,27 @@ def _zbuffer_hidden(
 
 
 class _RayCaster:
-    """Open3D ``RaycastingScene`` of the mesh (built once for all cameras)."""
+    """Open3D ``RaycastingScene`` of the mesh (built once for all cameras).
+
+    Open3D works in float32: coordinates are taken relative to the mesh's bounding-box centre
+    so that large offsets (map coordinates, say) do not eat the precision.
+    """
 
     def __init__(self, mesh: Mesh) -> None:
         import open3d as o3d
 
         self._o3d = o3d
+        self.offset = 0.5 * (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0))
         self.scene = o3d.t.geometry.RaycastingScene()
         self.scene.add_triangles(
-            o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
+            o3d.core.Tensor(np.ascontiguousarray(mesh.vertices - self.offset, dtype=np.float32)),
             o3d.core.Tensor(np.ascontiguousarray(mesh.faces, dtype=np.uint32)),
         )
 
     def first_hit(self, origin: np.ndarray, points: np.ndarray) -> np.ndarray:
         """(n,) distance to the first hit along each ray origin -> point (inf: no hit)."""
         rays = np.empty((len(points), 6), dtype=np.float32)
-        rays[:, :3] = origin
+        rays[:, :3] = origin - self.offset
         d = points - origin
         rays[:, 3:] = d / np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-300)[:, None]
         hits = self.scene.cast_rays(self._o3d.core.Tensor(rays))
@@ -420,9 +434,10 @@ def visibility(
         cameras: k cameras (distortion included).
         samples: n samples on the mesh; default one per vertex (:func:`vertex_samples`).
         method: "zbuffer" (rasterised depth images) or "raycast" (Open3D ray casting).
-        depth_tolerance: how much nearer than a sample (mesh unit) another surface may be and
-            still not hide it; default :func:`default_depth_tolerance` (2 x the median edge
-            length). A slope term for grazing views is added per sample (module docstring).
+        depth_tolerance: how far (mesh unit) from a sample's tangent plane another surface
+            may lie and still count as the sample's own surface rather than an occluder
+            (``tolerance / max(cos, 0.5)`` along the ray); default
+            :func:`default_depth_tolerance` (2 x the median edge length).
 
     Returns:
         :class:`Visibility` with (n, k) arrays.
