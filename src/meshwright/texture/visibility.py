@@ -487,7 +487,8 @@ def visibility(
         for c, cam in enumerate(cams):
             _one_camera(mesh, cam, pts, normals, faces, same_as_vertices, tol, caster, c, out)
     else:  # the raster kernel and most numpy ops release the GIL: cameras in threads
-        workers = max(1, min(k, os.cpu_count() or 1))
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        workers = max(1, min(k, cores or 1))
         with ThreadPoolExecutor(workers) as pool:
             jobs = [
                 pool.submit(
