@@ -113,7 +113,7 @@ def texture_command(
         typer.Option(
             "--radiometric",
             help="Correction between photos: gain-offset (default, per channel), gain, "
-            "matrix (3x3 colour matrix) or none.",
+            "matrix (3x3 colour matrix), gamma (per-channel power law) or none.",
         ),
     ] = "gain-offset",
     reference_photo: Annotated[
@@ -161,7 +161,9 @@ def texture_command(
         raise ValidationError("--control and --observations go together")
     common.require_choice(visibility, "--visibility", ("zbuffer", "raycast"))
     common.require_choice(blend, "--blend", ("smooth", "angle", "average", "best"))
-    common.require_choice(radiometric, "--radiometric", ("gain-offset", "gain", "matrix", "none"))
+    common.require_choice(
+        radiometric, "--radiometric", ("gain-offset", "gain", "matrix", "gamma", "none")
+    )
     settings: dict[str, Any] = {}
     if config is not None:
         from meshwright.report.metrics import read_json_object

@@ -61,10 +61,10 @@ class TextureConfig(BaseModel):
     feather_px: float = Field(
         20.0, gt=0, description="Width of the smooth fall-off at borders and occlusion edges, px."
     )
-    radiometric: Literal["gain-offset", "gain", "matrix", "none"] = Field(
+    radiometric: Literal["gain-offset", "gain", "matrix", "gamma", "none"] = Field(
         "gain-offset",
         description="Radiometric correction between photos: gain and offset per channel, gain "
-        "only, a 3x3 colour matrix, or none.",
+        "only, a 3x3 colour matrix, a per-channel power law (gamma), or none.",
     )
     reference_photo: int = Field(
         0, ge=0, description="Index of the photo whose colours the others are corrected to."
@@ -235,11 +235,20 @@ def run_texture(
         weights = blend_weights(vis, config.blend, feather_px=config.feather_px)
         radio = None
         if config.radiometric != "none" and len(photos) > 1:
+            # fitted on the smooth weights whatever the blend: 'best' shares no sample
+            fit_weights = (
+                weights
+                if config.blend == "smooth"
+                else blend_weights(vis, "smooth", feather_px=config.feather_px)
+            )
             with status("radiometric correction"):
                 radio = radiometric_gains(
-                    raw, weights, model=config.radiometric, reference=config.reference_photo
+                    raw, fit_weights, model=config.radiometric, reference=config.reference_photo
                 )
             metrics["radiometric"] = rep.radiometric_metrics(radio, photos)
+            for problem in radio.problems:
+                warn(f"radiometric correction: {problem}")
+                run.add_warning(f"radiometric correction: {problem}")
         timings["radiometric"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
@@ -303,7 +312,7 @@ def run_texture(
         metrics["timings"] = {k: quantity(round(v, 3), "s") for k, v in timings.items()}
         with status("report"):
             rep.add_pictures(
-                run, coloured, textured, photos, seen_by, metrics, render=config.render
+                run, coloured, textured, photos, seen_by, metrics, radio=radio, render=config.render
             )
         metrics["checks"] = result_checks(metrics)
         for reason in metrics["checks"]["reasons"]:

@@ -53,13 +53,18 @@ def radiometric_metrics(radio: Any, photos: Photos) -> dict[str, Any]:
         "shared_samples": int(radio.n_shared),
         "rms_before": quantity(float(radio.rms_before), "DN"),
         "rms_after": quantity(float(radio.rms_after), "DN"),
+        "problems": list(radio.problems),
     }
     for k, path in enumerate(photos.paths):
-        entry: dict[str, Any] = {"gain": np.asarray(radio.gains[k]).tolist()}
-        if getattr(radio, "offsets", None) is not None:
-            entry["offset"] = np.asarray(radio.offsets[k]).tolist()
-        if getattr(radio, "matrices", None) is not None:
+        entry: dict[str, Any] = {
+            "gain": np.asarray(radio.gains[k]).tolist(),
+            "offset": np.asarray(radio.offsets[k]).tolist(),
+            "linked_to_reference": bool(radio.connected[k]),
+        }
+        if radio.model == "matrix":
             entry["matrix"] = np.asarray(radio.matrices[k]).tolist()
+        if radio.model == "gamma":
+            entry["exponent"] = np.asarray(radio.exponents[k]).tolist()
         out[path.stem] = entry
     return out
 
@@ -92,12 +97,15 @@ def add_pictures(
     seen_by: np.ndarray,
     metrics: dict[str, Any],
     *,
+    radio: Any = None,
     render: bool = True,
 ) -> None:
-    """Coverage picture, and per photo: the photo, the re-rendered model, their difference;
-    the photo-consistency (PSNR) of each view goes into ``metrics["views"]``."""
+    """Coverage picture, and per photo: the photo (brought into the reference photo's
+    radiometry when a correction was estimated), the re-rendered model, their difference; the
+    photo-consistency (PSNR) of each view goes into ``metrics["views"]``."""
     from meshwright.core.errors import MeshwrightError
     from meshwright.report.images import save_image
+    from meshwright.texture.radiometric import correct_image
 
     views = coloured.replace(
         vertex_attributes={**coloured.vertex_attributes, "views": seen_by.astype(np.int64)}
@@ -117,7 +125,13 @@ def add_pictures(
         return
     model = textured if textured is not None else coloured
     per_view: dict[str, Any] = {}
-    for path, image, camera in zip(photos.paths, photos.images, photos.cameras, strict=True):
+    for k, (path, image, camera) in enumerate(
+        zip(photos.paths, photos.images, photos.cameras, strict=True)
+    ):
+        raw_psnr = None
+        if radio is not None:
+            raw = image
+            image = correct_image(image, radio, k)
         try:
             picture, mask = _rendered_view(model, camera)
         except MeshwrightError as exc:
@@ -126,15 +140,23 @@ def add_pictures(
         diff = np.abs(picture.astype(np.int16) - image.astype(np.int16)).astype(np.uint8)
         diff[~mask] = 0
         value = psnr(picture, image, mask)
+        if radio is not None:
+            raw_psnr = psnr(picture, raw, mask)
         per_view[path.stem] = {
-            "psnr": quantity(value, "dB", note="re-rendered model vs the photo, model pixels"),
+            "psnr": quantity(
+                value,
+                "dB",
+                note="re-rendered model vs the photo (radiometrically corrected), model pixels",
+            ),
+            "psnr_uncorrected_photo": None if raw_psnr is None else quantity(raw_psnr, "dB"),
             "model_pixels": int(mask.sum()),
         }
         strip = np.concatenate(
             [image, picture, np.clip(diff.astype(np.int32) * 4, 0, 255).astype(np.uint8)], axis=1
         )
         run.add_image(
-            f"{path.name}: photo | textured model from its camera | difference x4 "
+            f"{path.name}: photo{' (corrected)' if radio is not None else ''} | textured model "
+            "from its camera | difference x4 "
             f"(PSNR {value:.1f} dB over {int(mask.sum()):,} model pixels)",
             save_image(strip, run.path(f"views/{path.stem}.png")),
         )

@@ -469,6 +469,30 @@ def apply_radiometric(colours: np.ndarray, radio: Radiometric, *, clip: bool = T
     return out
 
 
+def correct_image(image: np.ndarray, radio: Radiometric, photo: int) -> np.ndarray:
+    """Photo ``photo``'s pixels brought into the reference photo's radiometry.
+
+    Args:
+        image: (h, w, 3) uint8 photo.
+        radio: the transforms (:func:`radiometric_gains`).
+        photo: index of the photo in ``radio``.
+
+    Returns:
+        (h, w, 3) uint8 corrected image (clipped and rounded).
+    """
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValidationError(f"`image` must have shape (h, w, 3), got {tuple(img.shape)}")
+    if not 0 <= photo < radio.n_photos:
+        raise ValidationError(f"`photo` must be in [0, {radio.n_photos}), got {photo}")
+    x = img.reshape(-1, 3).astype(np.float64)
+    if radio.model == "gamma":
+        y = 255.0 * radio.gains[photo] * (x / 255.0) ** radio.exponents[photo]
+    else:
+        y = x @ radio.matrices[photo].T + radio.offsets[photo]
+    return np.clip(np.rint(y), 0, 255).astype(np.uint8).reshape(img.shape)
+
+
 def _forward(model: str, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Correction parameters (k, 3, q) -> forward model ``z_i = A_i t + c_i`` in the working
     domain (digital numbers; ``log(x / 255)`` for ``gamma``): (k, 3, 3) A and (k, 3) c."""
