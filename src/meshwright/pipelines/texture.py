@@ -150,7 +150,11 @@ def result_checks(metrics: dict[str, Any]) -> dict[str, Any]:
                 "mesh's unit and frame"
             )
     radio = metrics.get("radiometric")
-    if radio and radio["rms_after"]["value"] > radio["rms_before"]["value"] * 1.001:
+    if (
+        radio
+        and radio.get("applied", True)
+        and radio["rms_after"]["value"] > radio["rms_before"]["value"] * 1.001
+    ):
         reasons.append(
             f"the radiometric correction made the photos disagree more (RMS "
             f"{radio['rms_before']['value']:.2f} -> {radio['rms_after']['value']:.2f} DN); try "
@@ -249,6 +253,13 @@ def run_texture(
             for problem in radio.problems:
                 warn(f"radiometric correction: {problem}")
                 run.add_warning(f"radiometric correction: {problem}")
+            if radio.problems:  # an implausible correction is worse than none
+                metrics["radiometric"]["applied"] = False
+                warn("the radiometric correction is not applied: it failed its checks")
+                run.add_warning("the radiometric correction is not applied: it failed its checks")
+                radio = None
+            else:
+                metrics["radiometric"]["applied"] = True
         timings["radiometric"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
@@ -312,7 +323,15 @@ def run_texture(
         metrics["timings"] = {k: quantity(round(v, 3), "s") for k, v in timings.items()}
         with status("report"):
             rep.add_pictures(
-                run, coloured, textured, photos, seen_by, metrics, radio=radio, render=config.render
+                run,
+                coloured,
+                textured,
+                photos,
+                seen_by,
+                metrics,
+                radio=radio,
+                render=config.render,
+                vertex_blend=(corrected, weights),
             )
         metrics["checks"] = result_checks(metrics)
         for reason in metrics["checks"]["reasons"]:

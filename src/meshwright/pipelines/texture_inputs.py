@@ -70,7 +70,8 @@ def read_photos(paths: Sequence[str | Path]) -> tuple[tuple[Path, ...], tuple[np
 def match_cameras(
     cameras: Sequence[Camera], paths: Sequence[Path], images: Sequence[np.ndarray], source: Any
 ) -> tuple[tuple[Camera, ...], str]:
-    """One camera per photo: by name (camera name = photo file stem), else by order.
+    """One camera per photo: by name (camera name = photo file stem or file name), else by
+    order.
 
     Returns:
         (cameras in photo order, ``"name"`` or ``"order"``).
@@ -80,9 +81,10 @@ def match_cameras(
             from its photo's.
     """
     by_name = {c.name: c for c in cameras}
+    by_file = {p.name: by_name.get(p.stem, by_name.get(p.name)) for p in paths}
     stems = [p.stem for p in paths]
-    if all(s in by_name for s in stems):
-        chosen = tuple(by_name[s] for s in stems)
+    if all(c is not None for c in by_file.values()):
+        chosen = tuple(by_file[p.name] for p in paths)  # type: ignore[misc]
         how = "name"
     elif len(cameras) == len(paths):
         chosen = tuple(cameras)

@@ -99,10 +99,16 @@ def add_pictures(
     *,
     radio: Any = None,
     render: bool = True,
+    vertex_blend: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> None:
     """Coverage picture, and per photo: the photo (brought into the reference photo's
     radiometry when a correction was estimated), the re-rendered model, their difference; the
-    photo-consistency (PSNR) of each view goes into ``metrics["views"]``."""
+    photo-consistency (PSNR) of each view goes into ``metrics["views"]``.
+
+    Each photo contributes to the texture it is compared with, which flatters that figure;
+    with ``vertex_blend`` ((n, k, 3) corrected vertex colours, (n, k) weights) each view is also
+    compared with the per-vertex colours blended from the *other* photos only
+    (``psnr_leave_one_out``): the honest photo-consistency of geometry, cameras and blend."""
     from meshwright.core.errors import MeshwrightError
     from meshwright.report.images import save_image
     from meshwright.texture.radiometric import correct_image
@@ -142,6 +148,9 @@ def add_pictures(
         value = psnr(picture, image, mask)
         if radio is not None:
             raw_psnr = psnr(picture, raw, mask)
+        loo = None
+        if vertex_blend is not None and len(photos) > 1:
+            loo = _leave_one_out_psnr(coloured, vertex_blend, k, camera, image)
         per_view[path.stem] = {
             "psnr": quantity(
                 value,
@@ -149,6 +158,9 @@ def add_pictures(
                 note="re-rendered model vs the photo (radiometrically corrected), model pixels",
             ),
             "psnr_uncorrected_photo": None if raw_psnr is None else quantity(raw_psnr, "dB"),
+            "psnr_leave_one_out": None
+            if loo is None
+            else quantity(loo, "dB", note="vertex colours from the other photos, model pixels"),
             "model_pixels": int(mask.sum()),
         }
         strip = np.concatenate(
@@ -161,6 +173,31 @@ def add_pictures(
             save_image(strip, run.path(f"views/{path.stem}.png")),
         )
     metrics["views"] = per_view
+
+
+def _leave_one_out_psnr(
+    coloured: Mesh,
+    vertex_blend: tuple[np.ndarray, np.ndarray],
+    k: int,
+    camera: Camera,
+    image: np.ndarray,
+) -> float | None:
+    """PSNR of view ``k`` against the vertex colours blended without photo ``k`` (unseen
+    vertices filled from neighbours), over the pixels where the model is seen."""
+    from meshwright.synth.mesh_photos import render_mesh_colours
+    from meshwright.texture.blend import blend
+    from meshwright.texture.fill import fill_unseen
+
+    colours, weights = vertex_blend
+    w = np.array(weights, dtype=np.float64)
+    w[:, k] = 0.0
+    if not w.any():
+        return None
+    blended, seen = blend(colours, w)
+    filled, _ = fill_unseen(coloured, blended, seen)
+    mesh = coloured.replace(vertex_colors=np.clip(np.rint(filled), 0, 255).astype(np.uint8))
+    picture, mask = render_mesh_colours(mesh, camera)
+    return psnr(picture, image, mask)
 
 
 def add_summary(run: RunOutput, metrics: dict[str, Any]) -> None:
