@@ -115,11 +115,46 @@ def run_open3d(
 
 # ----------------------------------------------------------------------------------------------
 # meshwright half: THE LEAD REPLACES THIS FUNCTION when meshwright.texture lands.
-def run_meshwright(mesh: Any, photos: Sequence[np.ndarray], cameras: Sequence[Any]) -> Any:
+def run_meshwright(
+    mesh: Any, photos: Sequence[np.ndarray], cameras: Sequence[Any], size: int = 4096
+) -> Any:
     """Texture ``mesh`` from ``photos`` (n (778, 1162, 3) uint8) and their ``cameras`` with
-    meshwright, visibility included; return the textured Mesh (vertex colours and/or a
-    texture on ``mesh.uvs``), or None while the texture layer is not built."""
-    return None
+    meshwright's texture layer, as the pipeline does it (visibility, colours, radiometric
+    correction, smooth blending, fill; then the atlas on ``mesh.uvs``: texel samples, their
+    visibility and colours, bake). Returns the mesh with vertex colours and the texture;
+    prints the time of the per-vertex part and of the atlas part."""
+    from meshwright.texture.atlas import bake_texture, texel_samples
+    from meshwright.texture.blend import blend, blend_weights
+    from meshwright.texture.colours import sample_colours
+    from meshwright.texture.fill import fill_unseen
+    from meshwright.texture.radiometric import apply_radiometric, radiometric_gains
+    from meshwright.texture.samples import vertex_samples
+    from meshwright.texture.visibility import visibility
+
+    bare = mesh.replace(vertex_colors=None)
+    t0 = time.perf_counter()
+    vis = visibility(bare, cameras, vertex_samples(bare))
+    raw = sample_colours(photos, vis)
+    weights = blend_weights(vis, "smooth")
+    radio = radiometric_gains(raw, weights)
+    colours, seen = blend(apply_radiometric(raw, radio), weights)
+    filled, _ = fill_unseen(bare, colours, seen)
+    t_vertex = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    texels = texel_samples(bare, size)
+    vis_t = visibility(bare, cameras, texels.samples)
+    col_t, seen_t = blend(
+        apply_radiometric(sample_colours(photos, vis_t), radio), blend_weights(vis_t, "smooth")
+    )
+    image = bake_texture(texels, col_t, seen_t)
+    t_atlas = time.perf_counter() - t0
+    print(
+        f"  meshwright per-vertex colours {t_vertex:6.2f} s (goal <= 2 s); atlas {size}x{size} "
+        f"{t_atlas:6.2f} s; both {t_vertex + t_atlas:6.2f} s (goal <= 5 s)"
+    )
+    return bare.replace(
+        vertex_colors=np.clip(np.rint(filled), 0, 255).astype(np.uint8), texture=image
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -149,7 +184,7 @@ def main() -> None:
     )
 
     t0 = time.perf_counter()
-    result = run_meshwright(mesh, images, cameras)
+    result = run_meshwright(mesh, images, cameras, size)
     t_ours = time.perf_counter() - t0
     if result is None:
         print("  meshwright: not built yet")

@@ -547,6 +547,32 @@ def parse_floats(text: str, option: str, count: int | None = None) -> list[float
     return values
 
 
+def collect_option_values(args: Sequence[str], option: str) -> list[Path]:
+    """The values given after ``--OPTION`` (also ``--OPTION=A``) among a command's extra
+    arguments: click options take one value each, so options that take any number of files
+    (``--images a.jpg b.jpg``, a shell glob) are read from the remaining arguments.
+
+    Raises:
+        ValidationError: a token that does not follow ``--OPTION``, or another unknown option.
+    """
+    name = option.lstrip("-")
+    values: list[Path] = []
+    inside = False
+    for token in args:
+        if token.startswith("--"):
+            key, eq, value = token[2:].partition("=")
+            if key != name:
+                raise ValidationError(f"unknown option {token!r} (see --help)")
+            inside = True
+            if eq:
+                values.append(Path(value))
+            continue
+        if not inside:
+            raise ValidationError(f"unexpected argument {token!r}: give them as --{name} FILE...")
+        values.append(Path(token))
+    return values
+
+
 def require_choice(value: str, option: str, choices: Iterable[str]) -> str:
     """``value`` if it is one of ``choices``; a ValidationError naming them otherwise."""
     allowed = list(choices)

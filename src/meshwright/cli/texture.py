@@ -30,31 +30,6 @@ points it shows (normalised DLT, refined).
 """
 
 
-def collect_images(args: list[str]) -> list[Path]:
-    """The photos given after ``--images`` (``--images=A`` too) in the extra arguments.
-
-    Raises:
-        ValidationError: a token that is not after ``--images``, or an unknown option.
-    """
-    images: list[Path] = []
-    inside = False
-    for token in args:
-        if token.startswith("--"):
-            name, eq, value = token[2:].partition("=")
-            if name != "images":
-                raise ValidationError(f"unknown option {token!r} (see --help)")
-            inside = True
-            if eq:
-                images.append(Path(value))
-            continue
-        if not inside:
-            raise ValidationError(
-                f"unexpected argument {token!r}: give the photos as --images IMG..."
-            )
-        images.append(Path(token))
-    return images
-
-
 def _fill(text: str | None) -> tuple[int, int, int] | None:
     if text is None:
         return None
@@ -152,7 +127,7 @@ def texture_command(
         photos_with_cameras,
     )
 
-    images = collect_images(list(ctx.args))
+    images = common.collect_option_values(list(ctx.args), "--images")
     if (cameras is None) == (control is None and observations is None):
         raise ValidationError(
             "give the cameras either as --cameras FILE or as --control CSV --observations CSV"
