@@ -386,7 +386,7 @@ def test_baked_atlas_round_trips(
 def test_invalid_xatlas_charts_are_split_down_to_one_chart_per_face(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import meshwright.texture.atlas as atlas_module
+    import meshwright.texture.atlas_uv as atlas_module
 
     mesh = default_scene().mesh(0.02)
     monkeypatch.setattr(atlas_module, "_charts_valid", lambda *_: False)

@@ -187,3 +187,55 @@ def fill_texels(
                     out_normals[p, 1] = face_normals[t, 1]
                     out_normals[p, 2] = face_normals[t, 2]
                 p += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _root(parent: np.ndarray, i: int) -> int:
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@numba.njit(cache=True, nogil=True)
+def glue_charts(
+    faces: np.ndarray, uvs: np.ndarray, order: np.ndarray, key: np.ndarray
+) -> np.ndarray:
+    """(m,) int64 chart labels 0..k-1: faces joined across edges with the same UVs at both ends.
+
+    ``order``: half-edge indices (3 f + k: corner k to corner k + 1 of face f) sorted by
+    ``key`` (the undirected vertex pair, sorted alike).
+    """
+    m = faces.shape[0]
+    parent = np.arange(m)
+    for s in range(len(order) - 1):
+        if key[s] != key[s + 1]:
+            continue
+        h0, h1 = order[s], order[s + 1]
+        f0, c0 = h0 // 3, h0 % 3
+        f1, c1 = h1 // 3, h1 % 3
+        n0, n1 = (c0 + 1) % 3, (c1 + 1) % 3
+        # match the ends by vertex: same direction or opposite
+        if faces[f0, c0] == faces[f1, c1]:
+            a1, b1 = c1, n1
+        else:
+            a1, b1 = n1, c1
+        if (
+            uvs[f0, c0, 0] == uvs[f1, a1, 0]
+            and uvs[f0, c0, 1] == uvs[f1, a1, 1]
+            and uvs[f0, n0, 0] == uvs[f1, b1, 0]
+            and uvs[f0, n0, 1] == uvs[f1, b1, 1]
+        ):
+            r0, r1 = _root(parent, f0), _root(parent, f1)
+            if r0 != r1:
+                parent[max(r0, r1)] = min(r0, r1)
+    labels = np.empty(m, dtype=np.int64)
+    count = 0
+    for f in range(m):
+        r = _root(parent, f)
+        if r == f:
+            labels[f] = count
+            count += 1
+        else:
+            labels[f] = labels[r]
+    return labels
