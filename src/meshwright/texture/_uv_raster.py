@@ -49,11 +49,12 @@ def _inside(e: float, dx: float, dy: float, s: float) -> bool:
 
 @numba.njit(cache=True, nogil=True)
 def _triangle(
-    x: np.ndarray, y: np.ndarray, t: int, width: int, height: int
+    x: np.ndarray, y: np.ndarray, t: int, width: int, height: int, scratch: np.ndarray
 ) -> tuple[np.ndarray, int, int, int, int]:
-    """Edge set-up of triangle ``t``: (3, 5) rows ``(lx, ly, dx, dy, s)`` per edge k (the edge
-    opposite corner k) and the clipped bounding box ``r0, r1, c0, c1`` (empty when r1 < r0)."""
-    edges = np.empty((3, 5))
+    """Edge set-up of triangle ``t`` in ``scratch[t]``: (3, 5) rows ``(lx, ly, dx, dy, s)`` per
+    edge k (the edge opposite corner k) and the clipped bounding box ``r0, r1, c0, c1`` (empty
+    when r1 < r0). ``scratch`` (m, 3, 5) is allocated once per call of a kernel."""
+    edges = scratch[t]
     x0, x1, x2 = x[t, 0], x[t, 1], x[t, 2]
     y0, y1, y2 = y[t, 0], y[t, 1], y[t, 2]
     area2 = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
@@ -94,8 +95,9 @@ def count_texels(x: np.ndarray, y: np.ndarray, width: int, height: int) -> np.nd
     """(m,) int64 number of texel centres each triangle (corners ``x, y`` (m, 3)) claims."""
     m = x.shape[0]
     counts = np.zeros(m, dtype=np.int64)
+    scratch = np.empty((m, 3, 5))
     for t in numba.prange(m):
-        edges, r0, r1, c0, c1 = _triangle(x, y, t, width, height)
+        edges, r0, r1, c0, c1 = _triangle(x, y, t, width, height, scratch)
         n = 0
         for row in range(r0, r1 + 1):
             for col in range(c0, c1 + 1):
@@ -109,8 +111,9 @@ def count_texels(x: np.ndarray, y: np.ndarray, width: int, height: int) -> np.nd
 def claim_image(x: np.ndarray, y: np.ndarray, width: int, height: int) -> np.ndarray:
     """(height, width) int32 number of triangles claiming each texel centre."""
     claims = np.zeros((height, width), dtype=np.int32)
+    scratch = np.empty((x.shape[0], 3, 5))
     for t in range(x.shape[0]):
-        edges, r0, r1, c0, c1 = _triangle(x, y, t, width, height)
+        edges, r0, r1, c0, c1 = _triangle(x, y, t, width, height, scratch)
         for row in range(r0, r1 + 1):
             for col in range(c0, c1 + 1):
                 if _covers(edges, float(col), float(row)):
@@ -141,11 +144,12 @@ def fill_texels(
     normals (the face normal where that mix vanishes).
     """
     m = x.shape[0]
+    scratch = np.empty((m, 3, 5))
     for t in numba.prange(m):
         start = offsets[t]
         if offsets[t + 1] == start:
             continue
-        edges, r0, r1, c0, c1 = _triangle(x, y, t, width, height)
+        edges, r0, r1, c0, c1 = _triangle(x, y, t, width, height, scratch)
         p = start
         for row in range(r0, r1 + 1):
             py = float(row)
