@@ -74,6 +74,13 @@ class TextureConfig(BaseModel):
     )
     atlas: bool = Field(True, description="Bake a texture atlas (textured.obj/.glb).")
     padding: int = Field(4, ge=0, le=64, description="Texels of padding around UV charts.")
+    texel_visibility: Literal["auto", "vertices", "exact"] = Field(
+        "auto",
+        description="Texel colours: 'vertices' interpolates each face's vertex visibility, "
+        "weights and pixels (fast; right when triangles are small in the photos), 'exact' "
+        "tests every texel's visibility; 'auto' picks 'vertices' when the mesh's median edge "
+        "spans at most 4 px in the photos that see it.",
+    )
     fill_colour: tuple[int, int, int] | None = Field(
         None,
         description="Colour of surface no photo sees (R,G,B 0-255); default: filled from the "
@@ -128,6 +135,15 @@ def _blended(
     if radio is not None:
         colours = apply_radiometric(colours, radio)
     return blend(colours, blend_weights(vis, config.blend, feather_px=config.feather_px))
+
+
+def edge_pixels(mesh: Mesh, vis: Any) -> float:
+    """Median length of the mesh's edges in the photos that see them, px (median edge length
+    times the median footprint of the visible vertex samples)."""
+    edges = mesh.vertices[mesh.faces[:, [1, 2, 0]]] - mesh.vertices[mesh.faces]
+    length = float(np.median(np.linalg.norm(edges, axis=2)))
+    footprint = vis.footprint[vis.visible]
+    return length * float(np.median(footprint)) if footprint.size else float("inf")
 
 
 #: Median photo-consistency of the views below which the result fails its check, dB.
@@ -297,9 +313,26 @@ def run_texture(
                 texels = texel_samples(with_uvs, config.texture_size)
             timings["atlas"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            with status("baking the texture"):
-                vis_t = _visibility(with_uvs, texels.samples, photos, config)
-                colours_t, seen_t = _blended(vis_t, photos, config, radio)
+            mode = config.texel_visibility
+            if mode == "auto":
+                mode = "vertices" if edge_pixels(mesh, vis) <= 4.0 else "exact"
+            metrics["atlas_texel_visibility"] = mode
+            with status(f"baking the texture ({mode} visibility)"):
+                if mode == "vertices":
+                    from meshwright.texture.texel_colours import texel_colours_from_vertices
+
+                    colours_t, seen_t = texel_colours_from_vertices(
+                        with_uvs,
+                        texels,
+                        vis.pixels,
+                        weights,
+                        photos.images,
+                        radio=radio,
+                        best=config.blend == "best",
+                    )
+                else:
+                    vis_t = _visibility(with_uvs, texels.samples, photos, config)
+                    colours_t, seen_t = _blended(vis_t, photos, config, radio)
                 image = bake_texture(
                     texels,
                     colours_t,

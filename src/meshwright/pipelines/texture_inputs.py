@@ -81,10 +81,11 @@ def match_cameras(
             from its photo's.
     """
     by_name = {c.name: c for c in cameras}
-    by_file = {p.name: by_name.get(p.stem, by_name.get(p.name)) for p in paths}
+    found = [by_name.get(p.stem, by_name.get(p.name)) for p in paths]
     stems = [p.stem for p in paths]
-    if all(c is not None for c in by_file.values()):
-        chosen = tuple(by_file[p.name] for p in paths)  # type: ignore[misc]
+    chosen: tuple[Camera, ...]
+    if all(c is not None for c in found):
+        chosen = tuple(c for c in found if c is not None)
         how = "name"
     elif len(cameras) == len(paths):
         chosen = tuple(cameras)
