@@ -21,24 +21,45 @@ the value in the reference photo's radiometry):
 
 Estimation (written here: no library solves this joint problem; numpy and scipy.sparse), in
 two stages over the samples seen by at least two photos (positive weight), leaving out clipped
-values (0 or 255; below 4 for ``gamma``), with photo ``reference`` fixed to the identity
-(which fixes the gauge):
+values (0 or 255; below 4 for ``gamma``); the result maps every photo into the radiometry of
+photo ``reference`` (whose transform is the identity):
 
 1. Pairwise start: for every such sample, photo pair ``i < j`` and channel one residual
    ``f_i(x_pi) - f_j(x_pj)``, linear in the unknowns of all photos; solved together by
-   weighted linear least squares (a sparse design matrix, normal equations of size
-   (k - 1) q), pair weights ``sqrt(w_pi w_pj)`` (blend weights normalised per sample), two
-   Huber passes (``delta = 1.345 sigma``, ``sigma`` from the median absolute residual).
-   This puts the noise of both photos into the regressors, which biases the transforms
-   towards "all photos equally flat" (by ~1 % in gain on the narrow colour range of a face).
+   weighted linear least squares (a sparse design matrix, normal equations of size k q),
+   pair weights ``sqrt(w_pi w_pj)`` (blend weights normalised per sample), two Huber passes
+   (``delta = 1.345 sigma``, ``sigma`` from the median absolute residual). These residuals
+   vanish when every transform maps to one and the same constant colour, and holding the
+   reference photo fixed does not remove that direction: where the photos overlap only in a
+   chain or a ring (photos around an object, each seeing mostly its neighbours' part of the
+   surface), the samples the reference does not see have no anchor, and all other
+   transforms shrink together towards a constant (gains ~0.01 on the Middlebury temple
+   ring). The gauge is therefore fixed over all photos instead (the mean of all photos'
+   parameters is the identity: mean gain 1, mean offset 0; Lagrange multipliers), on which
+   the residuals are positive definite, so that no common collapse is feasible; the
+   transforms are then re-expressed relative to the reference (``f_i' = f_ref^-1 o f_i``).
+   A weak prior about the identity (``GAIN_PRIOR_SIGMA`` on gains, ``MATRIX_PRIOR_SIGMA``
+   on the entries of a colour matrix, in units of the residual scale) keeps directions the
+   samples do not determine (a photo with few samples; a nearly grey surface, on which the
+   input channels of a colour matrix are interchangeable) at the identity. The residuals
+   put the noise of both photos into the regressors, which biases the transforms towards
+   "all photos equally flat" (by ~1 % in gain on the narrow colour range of a face).
 2. Maximum-likelihood refinement: the unknowns are the transforms *and* the true colour of
    every sample, the noise is on the observations only: ``x_pi = h_i(t_p) + e`` with ``h_i``
-   the inverse of photo i's correction. Per-channel models: Gauss-Newton per channel with
-   the sample colours eliminated (Schur complement, as in bundle adjustment), converging in
-   a few steps from the start; the colour matrix model: alternating the two linear
-   sub-problems. Tukey's biweight (``c = 4.685 sigma``, zero weight beyond) on the
-   observation residuals, so misregistered samples near depth edges or specular spots do
-   not bias the gains (Huber alone leaves ~1.5 % gain error with 5 % gross outliers).
+   the inverse of photo i's correction. Gauss-Newton per channel with the sample colours
+   eliminated (Schur complement, as in bundle adjustment), converging in a few steps from
+   the start, plus a weak prior on the spread of the log gains about their mean over all
+   photos (independent of the reference; a gain of 0 costs infinitely much). Tukey's
+   biweight (``c = 4.685 sigma``, zero weight beyond) on the observation residuals
+   standardised by their leverage on the sample colour (``r / sqrt(1 - h)``: otherwise the
+   photo with the larger gain gets the smaller residuals and the larger weights, which
+   biases the gains as a wrong error-variance ratio does in errors-in-variables
+   regression), so misregistered samples near depth edges or specular spots do not bias
+   the gains (Huber alone leaves ~1.5 % gain error with 5 % gross outliers). The colour
+   matrix model keeps the pairwise matrices and refines a per-channel gain and offset after
+   them: a full 3 x 3 forward model with free sample colours is degenerate (on a nearly grey
+   surface, rank-deficient matrices let every photo explain its own values, and the fit
+   falls apart).
 
 Residuals of the ``gamma`` model are in log space, weighted by the squared value, so that all
 models minimise approximately the same digital-number residual.
@@ -51,7 +72,7 @@ unclipped channels, in digital numbers, before and after the correction (outlier
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -76,8 +97,19 @@ CLIP_LOW = 0.5
 CLIP_HIGH = 254.5
 #: The gamma model also leaves out values below this (the log of a dark value is all noise).
 GAMMA_LOW = 4.0
+#: Below this standard deviation (digital numbers) of a photo's values on the shared samples,
+#: their correlation with the other photos' is not judged (a nearly uniform surface).
+CONTRAST_MIN = 4.0
 #: The pairwise least-squares start uses at most this many samples.
 PAIRWISE_SAMPLES = 20_000
+#: Standard deviation of the weak prior on the spread of the photos' log gains (about their
+#: mean, so it does not depend on which photo is the reference), in units of the robust
+#: residual scale: it weighs as much as one observation per 0.5 in log gain.
+GAIN_PRIOR_SIGMA = 0.5
+#: The same for the entries of a colour matrix (the pairwise fit): on nearly grey surfaces
+#: the samples barely tell one input channel from another, and the matrices stay close to
+#: the identity unless the colours say otherwise.
+MATRIX_PRIOR_SIGMA = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,13 +123,20 @@ class Radiometric:
         offsets: (k, 3) float64 offsets ``b``, digital numbers (0 for ``gain`` and ``gamma``).
         matrices: (k, 3, 3) float64 colour matrices ``M`` (diagonal unless ``matrix``).
         exponents: (k, 3) float64 power-law exponents ``g`` (1 unless ``gamma``).
-        reference: index of the photo held fixed (identity).
+        reference: index of the photo whose radiometry the others are brought into (identity).
         rms_before: RMS disagreement between photos on shared samples before, digital numbers.
         rms_after: the same after the correction, digital numbers.
         n_shared: number of samples seen by at least two photos (with positive weight).
         n_used: how many of them entered the fit (at most ``max_samples``).
         connected: (k,) bool: the photo shares samples with the reference (directly or through
             other photos); photos that do not keep the identity.
+        contrast: (k, 3) float64 standard deviation of each photo's corrected values over its
+            samples in the fit divided by that of its raw values (1 = the correction keeps
+            the contrast; near 0 = it flattens the photo to a constant); (0, 3) = unknown.
+        agreement: (k, 3) float64 correlation of each photo's corrected values with the
+            weighted mean of the other photos' on the samples they share (near 1 for photos
+            of the same surface, near 0 for unrelated ones; NaN where the photo's values
+            barely vary: under ``CONTRAST_MIN`` DN); (0, 3) = unknown.
     """
 
     model: str
@@ -111,9 +150,12 @@ class Radiometric:
     n_shared: int
     n_used: int
     connected: np.ndarray
+    contrast: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    agreement: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def __post_init__(self) -> None:
-        for name in ("gains", "offsets", "matrices", "exponents", "connected"):
+        names = ("gains", "offsets", "matrices", "exponents", "connected", "contrast", "agreement")
+        for name in names:
             object.__setattr__(self, name, frozen(np.asarray(getattr(self, name))))
 
     @property
@@ -123,8 +165,12 @@ class Radiometric:
     @property
     def problems(self) -> tuple[str, ...]:
         """Reasons not to trust the correction (empty when it looks sound): photos that share
-        no samples with the reference, implausible gains (outside 0.2 to 5) or exponents
-        (outside 0.3 to 3), a correction that does not reduce the disagreement."""
+        no samples with the reference; implausible gains (outside 0.2 to 5) or exponents
+        (outside 0.3 to 3); a photo whose correction flattens or stretches its contrast by
+        more than a factor 5, or all photos but the reference by more than a factor 2 on
+        average (a collapse of the fit towards "every photo is one constant colour", or a
+        reference photo unlike all others); a photo whose colours do not follow those of the
+        others (correlation under 0.3); a correction that does not reduce the disagreement."""
         out = []
         for i in np.flatnonzero(~self.connected):
             out.append(f"photo {i} shares no surface with the reference photo: not corrected")
@@ -137,6 +183,35 @@ class Radiometric:
             out.append(
                 f"photo {i}: implausible exponents {np.round(self.exponents[i], 3).tolist()}"
             )
+        if len(self.contrast) == self.n_photos:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                # NaN (a photo without usable samples) compares False: not flagged.
+                bad = np.any((self.contrast < 0.2) | (self.contrast > 5.0), axis=1)
+                others = self.connected.copy()
+                others[self.reference] = False
+                log_c = np.log(np.maximum(self.contrast[others], 1e-12))
+                common = np.exp(np.nanmean(log_c, axis=0)) if others.any() else np.ones(3)
+            for i in np.flatnonzero(bad):
+                out.append(
+                    f"photo {i}: the correction changes its contrast by "
+                    f"{np.round(self.contrast[i], 3).tolist()} (a collapse towards one "
+                    "constant colour?)"
+                )
+            if np.any((common < 0.5) | (common > 2.0)):
+                out.append(
+                    "the correction changes the contrast of the photos other than the "
+                    f"reference by {np.round(common, 3).tolist()} on average: a degenerate "
+                    "fit, or a reference photo unlike the others (choose another one)"
+                )
+        if len(self.agreement) == self.n_photos:
+            with np.errstate(invalid="ignore"):
+                low = np.nanmin(np.where(np.isnan(self.agreement), np.inf, self.agreement), axis=1)
+            for i in np.flatnonzero(low < 0.3):
+                out.append(
+                    f"photo {i}: its colours do not follow those of the other photos "
+                    f"(correlation {low[i]:.2f} on the shared samples; does it show the same "
+                    "surface?)"
+                )
         if self.n_shared and self.rms_after > self.rms_before:
             out.append(
                 f"the correction raises the disagreement between photos "
@@ -156,6 +231,8 @@ class Radiometric:
             "n_shared": self.n_shared,
             "n_used": self.n_used,
             "connected": self.connected.tolist(),
+            "contrast": _finite_rows(self.contrast),
+            "agreement": _finite_rows(self.agreement),
             "problems": list(self.problems),
         }
         if self.model == "matrix":
@@ -163,6 +240,11 @@ class Radiometric:
         if self.model == "gamma":
             out["exponents"] = self.exponents.round(6).tolist()
         return out
+
+
+def _finite_rows(a: np.ndarray) -> list[list[float | None]]:
+    """(k, 3) array -> nested lists rounded to 4 decimals, None where not finite (JSON)."""
+    return [[round(float(v), 4) if np.isfinite(v) else None for v in row] for row in a]
 
 
 def _check_inputs(colours: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -246,6 +328,14 @@ def _pairs(valid: np.ndarray, norm_w: np.ndarray) -> tuple[np.ndarray, ...]:
     )
 
 
+def _subset(n: int, size: int) -> np.ndarray:
+    """Sorted indices of at most ``size`` of ``0..n-1``: all, or a fixed pseudo-random subset
+    (a stride could alias with a periodic order of the samples and drop whole photo pairs)."""
+    if n <= size:
+        return np.arange(n)
+    return np.sort(np.random.default_rng(0).choice(n, size, replace=False))
+
+
 def _connected(k: int, reference: int, pi: np.ndarray, pj: np.ndarray) -> np.ndarray:
     graph = sp.coo_matrix((np.ones(len(pi)), (pi, pj)), shape=(k, k))
     from scipy.sparse.csgraph import connected_components
@@ -283,15 +373,18 @@ def radiometric_gains(
             not ``best``, whose one-hot weights share no sample); a sample enters the fit
             where at least two photos have a positive weight.
         model: ``gain-offset`` (default), ``gain``, ``matrix`` or ``gamma`` (module docstring).
-        reference: the photo held fixed (identity).
+        reference: the photo whose radiometry the others are brought into (its transform
+            is the identity; the fit itself treats all photos alike).
         robust: reweight the residuals (Huber, then Tukey's biweight) against outliers;
             False = plain least squares.
-        max_samples: at most this many shared samples enter the fit (evenly strided; the
-            pairwise start uses at most ``PAIRWISE_SAMPLES`` of them).
+        max_samples: at most this many shared samples enter the fit (a fixed pseudo-random
+            subset; the pairwise start uses at most ``PAIRWISE_SAMPLES`` of them).
 
     Returns:
         Radiometric with the transforms, RMS disagreement before and after over the samples
-        of the fit (digital numbers) and the number of shared samples.
+        of the fit (digital numbers), the number of shared samples, and per photo the
+        contrast kept by its correction and the agreement of its corrected colours with the
+        other photos' (:attr:`Radiometric.problems` judges them).
 
     Raises:
         ValidationError: bad shapes, a reference outside ``0..k-1`` or an unknown model.
@@ -313,22 +406,24 @@ def radiometric_gains(
     shared = np.flatnonzero(valid.sum(axis=1) >= 2)
     n_shared = len(shared)
     params = np.stack([_identity(model)] * k)  # (k, 3, q)
-    fit = shared[:: max(1, -(-n_shared // max_samples))]
+    fit = shared[_subset(n_shared, max_samples)]
     cf, wf = c[fit], w[fit]
     vf = valid[fit]
     norm_w = wf / np.maximum(wf.max(axis=1, keepdims=True), 1e-300)
     low = GAMMA_LOW if model == "gamma" else CLIP_LOW
     unclipped = np.where(vf[:, :, None], (cf > low) & (cf < CLIP_HIGH), False)
-    start = np.arange(0, len(fit), max(1, -(-len(fit) // PAIRWISE_SAMPLES)))
+    start = _subset(len(fit), PAIRWISE_SAMPLES)
     ps, pi, pj, pw = _pairs(vf[start], norm_w[start])
     ps = start[ps]
     connected = np.zeros(k, dtype=bool)
     connected[reference] = True
     if len(ps):
-        connected = _connected(k, reference, pi, pj)
-        free = [i for i in range(k) if i != reference and connected[i]]
+        overlap = sp.coo_matrix(vf.T.astype(np.float64) @ vf.astype(np.float64))
+        connected = _connected(k, reference, overlap.row, overlap.col)
+        members = [i for i in range(k) if connected[i]]
+        free = [i for i in members if i != reference]
         column = np.full(k, -1, dtype=np.int64)
-        column[free] = np.arange(len(free))
+        column[members] = np.arange(len(members))
         for ch in range(3):
             if model == "matrix":
                 ok = unclipped[ps, pi].all(axis=1) & unclipped[ps, pj].all(axis=1)
@@ -346,14 +441,14 @@ def radiometric_gains(
                 b,
                 pwc,
                 column,
-                reference,
-                len(free),
+                len(members),
                 2 if robust else 0,
             )
-            for i in free:
+            for i in members:
                 params[i, ch] = sol[column[i]]
         if free:
-            params = _refine(model, cf, norm_w, unclipped, params, free, robust)
+            params = _relative(model, params, members, reference)
+            params = _refine(model, cf, norm_w, unclipped, params, free, reference, robust)
     gains = np.zeros((k, 3))
     offsets = np.zeros((k, 3))
     matrices = np.zeros((k, 3, 3))
@@ -375,8 +470,50 @@ def radiometric_gains(
     )
     use = np.where(vf[:, :, None], (cf > CLIP_LOW) & (cf < CLIP_HIGH), False)
     before = _disagreement(cf, wf, use)
-    after = _disagreement(apply_radiometric(cf, radio, clip=False), wf, use)
-    return dataclasses.replace(radio, rms_before=before, rms_after=after)
+    corrected = apply_radiometric(cf, radio, clip=False)
+    after = _disagreement(corrected, wf, use)
+    contrast, agreement = _contrast_agreement(cf, corrected, wf, use)
+    return dataclasses.replace(
+        radio,
+        rms_before=before,
+        rms_after=after,
+        contrast=contrast,
+        agreement=agreement,
+    )
+
+
+def _contrast_agreement(
+    raw: np.ndarray, corrected: np.ndarray, w: np.ndarray, use: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per photo and channel over the observations ``use`` (m, k, 3): the ratio of the
+    standard deviations of corrected and raw values, and the correlation of the corrected
+    values with the weighted mean of the other photos' (NaN where fewer than 3 samples, or
+    the raw values vary by less than ``CONTRAST_MIN``)."""
+    k = w.shape[1]
+    contrast = np.full((k, 3), np.nan)
+    agreement = np.full((k, 3), np.nan)
+    ww = np.where(use, w[:, :, None], 0.0)
+    cc = np.where(use, corrected, 0.0)
+    total = ww.sum(axis=1)
+    weighted = (ww * cc).sum(axis=1)
+    for i in range(k):
+        rest = total - ww[:, i]
+        mean = np.divide(
+            weighted - ww[:, i] * cc[:, i], rest, out=np.zeros_like(rest), where=rest > 0
+        )
+        for ch in range(3):
+            own = use[:, i, ch]
+            if np.count_nonzero(own) >= 3:
+                sd_raw = float(np.std(raw[own, i, ch]))
+                sd_cor = float(np.std(corrected[own, i, ch]))
+                contrast[i, ch] = sd_cor / sd_raw if sd_raw > 0 else 1.0
+            both = own & (rest[:, ch] > 0)
+            if np.count_nonzero(both) >= 3 and np.std(raw[both, i, ch]) >= CONTRAST_MIN:
+                a, b = corrected[both, i, ch], mean[both, ch]
+                sa, sb = float(np.std(a)), float(np.std(b))
+                if sa > 0 and sb > 0:
+                    agreement[i, ch] = float(np.mean((a - a.mean()) * (b - b.mean())) / (sa * sb))
+    return contrast, agreement
 
 
 def _solve_channel(
@@ -388,55 +525,127 @@ def _solve_channel(
     b: np.ndarray,
     pair_w: np.ndarray,
     column: np.ndarray,
-    reference: int,
-    n_free: int,
+    n_members: int,
     iterations: int,
 ) -> np.ndarray:
-    """Weighted (Huber-reweighted) least squares for one output channel.
+    """Weighted (Huber-reweighted) least squares for one output channel, in the gauge of all
+    photos.
 
-    Residual of pair ``(a, b)``: ``phi(xa) . theta_a - phi(xb) . theta_b``; the reference's
-    ``theta`` is the identity (its term goes to the right-hand side). Returns (n_free, q)
-    parameters.
+    Residual of pair ``(a, b)``: ``phi(xa) . theta_a - phi(xb) . theta_b``, homogeneous in the
+    parameters of all ``n_members`` photos (``column`` maps a photo to its block). Its
+    minimum without a gauge is the degenerate "every photo maps to the same constant"
+    (residuals 0); holding one photo fixed does not remove that direction when the photos
+    overlap in a chain (the others shrink together). The gauge here is the mean of all
+    photos' parameters equal to the identity (mean gain 1, mean offset 0; equality
+    constraints by Lagrange multipliers), on which the residuals are positive definite: no
+    common collapse is feasible. Returns (n_members, q) parameters in that gauge
+    (:func:`_relative` turns them into corrections to the reference).
     """
     fa = _features(model, xa, channel)
     fb = _features(model, xb, channel)
     q = fa.shape[1]
     ident = _identity(model)[channel]
     m = len(xa)
-    rhs = np.zeros(m)
-    blocks_r, blocks_c, blocks_v = [], [], []
     rows = np.arange(m)
+    blocks_r, blocks_c, blocks_v = [], [], []
     for feat, who, sign in ((fa, a, 1.0), (fb, b, -1.0)):
-        is_ref = who == reference
-        rhs -= np.where(is_ref, sign * (feat @ ident), 0.0)
         col = column[who]
-        use = ~is_ref & (col >= 0)
+        use = col >= 0
         for p in range(q):
             blocks_r.append(rows[use])
             blocks_c.append(col[use] * q + p)
             blocks_v.append(sign * feat[use, p])
+    n = n_members * q
     design = sp.csr_matrix(
         (np.concatenate(blocks_v), (np.concatenate(blocks_r), np.concatenate(blocks_c))),
-        shape=(m, n_free * q),
+        shape=(m, n),
     )
+    # Gauge: sum over photos of parameter p = n_members * identity_p.
+    gauge = np.tile(np.eye(q), n_members)  # (q, n)
+    target = n_members * ident
     # Residual scale in digital numbers: the gamma model works in log space.
     scale = 0.5 * (xa[:, channel] + xb[:, channel]) if model == "gamma" else np.ones(m)
     base_w = pair_w * scale**2
     robust = np.ones(m)
-    theta = np.tile(ident, n_free)
-    for _ in range(iterations + 1):
+    theta = np.tile(ident, n_members)
+    prior = np.zeros(q)  # none in the first pass: its residuals give the scale
+    for it in range(iterations + 2):
         ww = base_w * robust
         normal = (design.T @ design.multiply(ww[:, None])).toarray()
-        moment = design.T @ (ww * rhs)
-        # A tiny ridge towards the identity keeps photos with few samples well-posed.
-        ridge = 1e-9 * max(float(np.trace(normal)) / max(len(normal), 1), 1e-12)
-        normal[np.diag_indices_from(normal)] += ridge
-        moment = moment + ridge * np.tile(ident, n_free)
-        theta = np.linalg.solve(normal, moment)
-        absr = np.abs((design @ theta - rhs) * scale)
-        delta = 1.345 * max(1.4826 * float(np.median(absr)) if m else 0.0, 0.25)
-        robust = np.where(absr > delta, delta / np.maximum(absr, 1e-300), 1.0)
-    return theta.reshape(n_free, q)
+        # The prior towards the identity (the gauge's mean), plus a tiny ridge that keeps
+        # photos with few samples well-posed.
+        ridge = 1e-9 * max(float(np.trace(normal)) / max(n, 1), 1e-12) + np.tile(prior, n_members)
+        kkt = np.zeros((n + q, n + q))
+        kkt[:n, :n] = normal + np.diag(ridge)
+        kkt[:n, n:] = gauge.T
+        kkt[n:, :n] = gauge
+        rhs = np.concatenate([ridge * np.tile(ident, n_members), target])
+        try:
+            theta = np.linalg.solve(kkt, rhs)[:n]
+        except np.linalg.LinAlgError:
+            theta = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:n]
+        absr = np.abs((design @ theta) * scale)
+        sigma = max(1.4826 * float(np.median(absr)) if m else 0.0, 0.25)
+        prior = sigma**2 / _prior_sigmas(model) ** 2
+        if it < iterations:
+            delta = 1.345 * sigma
+            robust = np.where(absr > delta, delta / np.maximum(absr, 1e-300), 1.0)
+    return theta.reshape(n_members, q)
+
+
+def _prior_sigmas(model: str) -> np.ndarray:
+    """(q,) standard deviations of the pairwise fit's prior on a photo's parameters about the
+    identity (the gauge's mean), in units of the robust residual scale: ``GAIN_PRIOR_SIGMA``
+    on gains (and the power law's exponent and log factor), ``MATRIX_PRIOR_SIGMA`` on the
+    entries of a colour matrix, 128 DN on offsets."""
+    if model == "gain":
+        return np.array([GAIN_PRIOR_SIGMA])
+    if model == "gain-offset":
+        return np.array([GAIN_PRIOR_SIGMA, 128.0])
+    if model == "gamma":
+        return np.array([GAIN_PRIOR_SIGMA, GAIN_PRIOR_SIGMA])
+    return np.array([MATRIX_PRIOR_SIGMA] * 3 + [128.0])
+
+
+def _affine(model: str, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(3, q) correction parameters -> the affine map ``y = M z + b`` they are in the working
+    domain (digital numbers; ``log(x / 255)`` for ``gamma``)."""
+    if model == "gain":
+        return np.diag(params[:, 0]), np.zeros(3)
+    if model in ("gain-offset", "gamma"):
+        return np.diag(params[:, 0]), params[:, 1].copy()
+    return params[:, :3].copy(), params[:, 3].copy()
+
+
+def _from_affine(model: str, m: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_affine`."""
+    if model == "gain":
+        return np.diag(m)[:, None].copy()
+    if model in ("gain-offset", "gamma"):
+        return np.column_stack([np.diag(m), b])
+    return np.hstack([m, b[:, None]])
+
+
+def _relative(model: str, params: np.ndarray, members: list[int], reference: int) -> np.ndarray:
+    """Corrections in the gauge of all photos -> corrections into the reference photo's
+    radiometry: ``f_i' = f_ref^-1 o f_i`` (the reference becomes the identity). A reference
+    whose own correction is singular (it alone flattened to a constant) gives the identity
+    start instead."""
+    m_ref, b_ref = _affine(model, params[reference])
+    out = params.copy()
+    try:
+        inv = np.linalg.inv(m_ref)
+    except np.linalg.LinAlgError:
+        inv = None
+    if inv is None or not np.all(np.isfinite(inv)) or np.linalg.cond(m_ref) > 1e8:
+        for i in members:
+            out[i] = _identity(model)
+        return out
+    for i in members:
+        m_i, b_i = _affine(model, params[i])
+        out[i] = _from_affine(model, inv @ m_i, inv @ (b_i - b_ref))
+    out[reference] = _identity(model)
+    return out
 
 
 def apply_radiometric(colours: np.ndarray, radio: Radiometric, *, clip: bool = True) -> np.ndarray:
@@ -558,6 +767,7 @@ def _refine(
     valid: np.ndarray,
     params: np.ndarray,
     free: list[int],
+    reference: int,
     robust: bool,
 ) -> np.ndarray:
     """Maximum-likelihood refinement of the pairwise solution.
@@ -572,35 +782,78 @@ def _refine(
     complement, as in bundle adjustment: a dense system of two unknowns per photo); the
     colour matrix model by alternating the two linear sub-problems.
 
+    A weak prior on the spread of the log gains about their mean over all photos
+    (``GAIN_PRIOR_SIGMA``; invariant to the choice of the reference) keeps a photo whose
+    samples barely constrain its gain near the others and makes a gain of 0 (a photo, or
+    all but the reference, flattened to a constant) infinitely expensive.
+
     Args:
         x: (m, k, 3) values, digital numbers. norm_w: (m, k) sample weights in [0, 1].
         valid: (m, k, 3) bool usable (seen, unclipped) observations.
         params: (k, 3, q) correction parameters (those of the photos in ``free`` are refined).
+        free: the photos connected to ``reference`` (which stays the identity).
     """
-    z, base, scale = _working(model, x, norm_w, valid)
-    a, c = _forward(model, params)
+    members = sorted([*free, reference])
     if model == "matrix":
-        a, c = _alternate(z, base, scale, a, c, free, robust)
-    else:
-        g = np.einsum("kii->ki", a).copy()
+        # Per-channel refinement after the pairwise colour matrices: y_i = M_i x + b_i.
+        mats = params[:, :, :3]
+        offs = params[:, :, 3]
+        y = np.einsum("kij,nkj->nki", mats, np.nan_to_num(x)) + offs[None]
+        ok = valid.all(axis=2, keepdims=True) & np.ones((1, 1, 3), dtype=bool)
+        z, base, _ = _working("gain-offset", y, norm_w, ok)
+        g, o = np.ones((len(params), 3)), np.zeros((len(params), 3))
         for ch in range(3):
-            sc = scale if np.ndim(scale) == 0 else scale[:, :, ch]  # type: ignore[index]
-            g[:, ch], c[:, ch] = _gauss_newton(
+            g[:, ch], o[:, ch] = _gauss_newton(
                 z[:, :, ch],
                 base[:, :, ch],
-                sc,
+                1.0,
                 g[:, ch],
-                c[:, ch],
+                o[:, ch],
                 free,
-                model != "gain",
+                members,
+                True,
                 robust,
-                1.0 if model == "gamma" else 255.0,
+                255.0,
             )
-        a = np.stack([np.diag(row) for row in g])
+        out = params.copy()
+        for i in free:
+            out[i, :, :3] = mats[i] / g[i][:, None]
+            out[i, :, 3] = (offs[i] - o[i]) / g[i]
+        return out
+    z, base, scale = _working(model, x, norm_w, valid)
+    a, c = _forward(model, params)
+    g = np.einsum("kii->ki", a).copy()
+    for ch in range(3):
+        sc = scale if np.ndim(scale) == 0 else scale[:, :, ch]  # type: ignore[index]
+        g[:, ch], c[:, ch] = _gauss_newton(
+            z[:, :, ch],
+            base[:, :, ch],
+            sc,
+            g[:, ch],
+            c[:, ch],
+            free,
+            members,
+            model != "gain",
+            robust,
+            1.0 if model == "gamma" else 255.0,
+        )
+    a = np.stack([np.diag(row) for row in g])
     out = params.copy()
     for i in free:
         out[i] = _correction(model, a[i], c[i])
     return out
+
+
+def _log_prior(g: np.ndarray, members: list[int], lam: float) -> float:
+    """``lam * sum_i (log g_i - mean log g)^2`` over ``members`` (inf if a gain is <= 0;
+    0 when ``lam`` is 0)."""
+    if lam == 0:
+        return 0.0
+    gm = g[members]
+    if np.any(gm <= 0):
+        return np.inf
+    ell = np.log(gm)
+    return float(lam * np.sum((ell - ell.mean()) ** 2))
 
 
 def _gauss_newton(
@@ -610,6 +863,7 @@ def _gauss_newton(
     g: np.ndarray,
     o: np.ndarray,
     free: list[int],
+    members: list[int],
     offset: bool,
     robust: bool,
     o_unit: float,
@@ -620,8 +874,9 @@ def _gauss_newton(
 
     Gauss-Newton on (t, g, o) with the t eliminated per sample (variable projection: the
     t are the exact optimum for the current transforms), step halving when a step does not
-    lower the cost, Tukey weights from the residuals of the previous step. Returns the
-    refined (k,) g and o."""
+    lower the cost, Tukey weights from the residuals of the previous step, plus the weak
+    log-gain prior over ``members`` (:func:`_refine`; left out if the start has a gain
+    <= 0). Returns the refined (k,) g and o."""
     m, k = z.shape
     q = 2 if offset else 1
     col = np.full(k, -1, dtype=np.int64)
@@ -635,13 +890,28 @@ def _gauss_newton(
         htt = (weight * g * g).sum(axis=1)
         t = np.divide((weight * g * (z - o)).sum(axis=1), htt, out=np.zeros(m), where=htt > 0)
         r = z - g * t[:, None] - o
-        return t, r, htt, float(np.sum(weight * r * r))
+        return t, r, htt, float(np.sum(weight * r * r)) + _log_prior(g, members, lam)
 
+    lam = 0.0
     t, r, htt, cost = profile(g, o, weight)
-    sigma = _sigma(np.abs(r * scale), base)  # the scale stays that of the start
+
+    def standardised(r: np.ndarray, weight: np.ndarray, htt: np.ndarray) -> np.ndarray:
+        # |r| / sqrt(1 - h) with the leverage h of the observation on its sample's colour:
+        # all the observations of a sample then have the same scale (the raw residuals of
+        # a photo with a large gain are smaller), so that the robust weights do not favour
+        # one photo of a sample over another, which would bias the gains like a wrong
+        # ratio of error variances in errors-in-variables regression.
+        lev = np.divide(weight * g * g, htt[:, None], out=np.ones_like(r), where=htt[:, None] > 0)
+        return np.abs(r * scale) / np.sqrt(np.maximum(1.0 - lev, 1e-3))
+
+    sigma = _sigma(standardised(r, weight, htt), base)  # the scale stays that of the start
+    if np.all(g[members] > 0):
+        lam = sigma**2 / GAIN_PRIOR_SIGMA**2
+        cost = cost + _log_prior(g, members, lam)
+    n_members = len(members)
     for step in range(steps):
         if step and robust:
-            weight = base * _tukey(np.abs(r * scale), sigma)
+            weight = base * _tukey(standardised(r, weight, htt), sigma)
             t, r, htt, cost = profile(g, o, weight)
         # Normal equations in (t, theta) with J = d(prediction) / d(unknowns); t eliminated.
         n_theta = q * len(free)
@@ -659,6 +929,16 @@ def _gauss_newton(
                 u[j, j + 1] = u[j + 1, j] = np.sum(wi * t)
                 u[j + 1, j + 1] = np.sum(wi)
                 b_theta[j + 1] = np.sum(wi * r[:, i])
+        if lam > 0:
+            # Prior: gradient lam (l_i - mean l) / g_i, Gauss-Newton Hessian
+            # lam (delta_ij - 1 / n) / (g_i g_j) in the gains.
+            ell = np.log(g[members])
+            dev = np.zeros(k)
+            dev[members] = ell - ell.mean()
+            idx = q * col[free]
+            gf = g[free]
+            u[np.ix_(idx, idx)] += lam * (np.eye(len(free)) - 1.0 / n_members) / np.outer(gf, gf)
+            b_theta[idx] -= lam * dev[free] / gf
         b_t = (weight * g * r).sum(axis=1)
         inv = np.divide(1.0, htt, out=np.zeros(m), where=htt > 0)
         schur = u - e.T @ (e * inv[:, None])
@@ -685,44 +965,3 @@ def _gauss_newton(
         if max(np.abs(step_g).max(), np.abs(step_o).max() / o_unit) < 1e-5:
             break
     return g, o
-
-
-def _alternate(
-    z: np.ndarray,
-    base: np.ndarray,
-    scale: np.ndarray | float,
-    a: np.ndarray,
-    c: np.ndarray,
-    free: list[int],
-    robust: bool,
-    steps: int = 30,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Colour matrix model: alternate sample colours (3 x 3 solves) and per-photo affine
-    fits, with Tukey weights. Returns refined (k, 3, 3) A and (k, 3) c."""
-    a, c = a.copy(), c.copy()
-    weight = base.copy()
-    sigma: float | None = None
-    for _ in range(steps):
-        aw = np.einsum("kji,nkj->nkij", a, weight)  # A^T diag(W)
-        normal = np.einsum("nkij,kjl->nil", aw, a) + 1e-12 * np.eye(3)
-        rhs = np.einsum("nkij,nkj->ni", aw, z - c[None])
-        t = np.linalg.solve(normal, rhs[:, :, None])[:, :, 0]
-        feat = np.column_stack([t, np.ones(len(t))])
-        a_old, c_old = a.copy(), c.copy()
-        for i in free:
-            for ch in range(3):
-                wi = weight[:, i, ch]
-                normal_i = feat.T @ (feat * wi[:, None])
-                if np.linalg.matrix_rank(normal_i) == 4:
-                    sol = np.linalg.solve(normal_i, feat.T @ (wi * z[:, i, ch]))
-                    a[i, ch], c[i, ch] = sol[:3], sol[3]
-        pred = np.einsum("kij,nj->nki", a, t) + c[None]
-        resid = np.abs((z - pred) * scale)
-        if sigma is None:
-            sigma = _sigma(resid, base)  # the scale stays that of the start
-        if robust:
-            weight = base * _tukey(resid, sigma)
-        change = max(float(np.abs(a - a_old).max()), float(np.abs(c - c_old).max()) / 255.0)
-        if change < 1e-6:
-            break
-    return a, c
