@@ -665,14 +665,13 @@ def apply_radiometric(colours: np.ndarray, radio: Radiometric, *, clip: bool = T
         raise ValidationError(
             f"`colours` must have shape (n, {radio.n_photos}, 3), got {tuple(c.shape)}"
         )
-    out = np.empty_like(c)
-    for i in range(radio.n_photos):
-        x = c[:, i]
-        if radio.model == "gamma":
-            y = 255.0 * radio.gains[i] * (np.maximum(x, 0.0) / 255.0) ** radio.exponents[i]
-        else:
-            y = x @ radio.matrices[i].T + radio.offsets[i]
-        out[:, i] = y
+    if radio.model == "gamma":
+        out = 255.0 * radio.gains * (np.maximum(c, 0.0) / 255.0) ** radio.exponents
+    elif radio.model == "matrix":
+        # einsum, not @: OpenBLAS threads make tall (n, 3) products slow (core.linalg)
+        out = np.einsum("nkc,kdc->nkd", c, radio.matrices, optimize=False) + radio.offsets
+    else:  # diagonal transforms: per-channel gain and offset, broadcast over the samples
+        out = c * radio.gains + radio.offsets
     if clip:
         np.clip(out, 0.0, 255.0, out=out)
     return out
