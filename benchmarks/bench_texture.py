@@ -121,14 +121,16 @@ def run_meshwright(
     """Texture ``mesh`` from ``photos`` (n (778, 1162, 3) uint8) and their ``cameras`` with
     meshwright's texture layer, as the pipeline does it (visibility, colours, radiometric
     correction, smooth blending, fill; then the atlas on ``mesh.uvs``: texel samples, their
-    visibility and colours, bake). Returns the mesh with vertex colours and the texture;
-    prints the time of the per-vertex part and of the atlas part."""
+    colours from the vertices' visibility (the pipeline's choice for triangles this small in
+    the photos), bake). Returns the mesh with vertex colours and the texture; prints the
+    time of the per-vertex part and of the atlas part."""
     from meshwright.texture.atlas import bake_texture, texel_samples
     from meshwright.texture.blend import blend, blend_weights
     from meshwright.texture.colours import sample_colours
     from meshwright.texture.fill import fill_unseen
     from meshwright.texture.radiometric import apply_radiometric, radiometric_gains
     from meshwright.texture.samples import vertex_samples
+    from meshwright.texture.texel_colours import texel_colours_from_vertices
     from meshwright.texture.visibility import visibility
 
     bare = mesh.replace(vertex_colors=None)
@@ -142,9 +144,8 @@ def run_meshwright(
     t_vertex = time.perf_counter() - t0
     t0 = time.perf_counter()
     texels = texel_samples(bare, size)
-    vis_t = visibility(bare, cameras, texels.samples)
-    col_t, seen_t = blend(
-        apply_radiometric(sample_colours(photos, vis_t), radio), blend_weights(vis_t, "smooth")
+    col_t, seen_t = texel_colours_from_vertices(
+        bare, texels, vis.pixels, weights, photos, radio=radio
     )
     image = bake_texture(texels, col_t, seen_t)
     t_atlas = time.perf_counter() - t0
