@@ -334,10 +334,11 @@ def demo_command(
     ),
     seed: Annotated[int, typer.Option(help="Random seed of the synthetic scene and noise.")] = 0,
     frames: Annotated[
-        int, typer.Option(min=2, max=60, help="Number of simulated RGB-D frames.")
-    ] = 8,
+        int, typer.Option(min=2, max=400, help="Number of simulated RGB-D frames.")
+    ] = 40,
 ) -> None:
-    """Run the built-in demo: a synthetic scene, measured and reported (report.html)."""
+    """Run the built-in demo: a synthetic Kinect sequence around a known scene, tracked,
+    fused into a coloured mesh, and measured against the truth (report.html)."""
     from meshwright.pipelines.demo import DemoConfig, run_demo
 
     result = run_demo(DemoConfig(seed=seed, n_frames=frames), out)
@@ -354,6 +355,7 @@ def _register_subcommands() -> None:
         nurbs,
         quality,
         register,
+        rgbd,
         stereo,
         synth,
         texture,
@@ -370,6 +372,7 @@ def _register_subcommands() -> None:
     triangulate.register(app)
     register.register(app)
     texture.register(app)
+    rgbd.register(app)
     quality.register(app)
 
 

@@ -53,6 +53,7 @@ __all__ = [
     "read_matrix_lines",
     "read_redwood_log",
     "read_tum",
+    "write_indexed_matrix_lines",
     "write_matrix_lines",
     "write_redwood_log",
     "write_tum",
@@ -252,9 +253,12 @@ def write_tum(trajectory: Trajectory, path: str | os.PathLike[str]) -> None:
 
 # -- one 4x4 per line --------------------------------------------------------------------------
 def read_matrix_lines(path: str | os.PathLike[str], *, rigid_tol: float = RIGID_TOL) -> Trajectory:
-    """Read one camera-to-world matrix per line: 16 numbers row-major (or 12, KITTI 3x4).
+    """Read one camera-to-world matrix per line: 16 numbers row-major (or 12, KITTI 3x4),
+    optionally after a frame index (17 fields: ``index`` then the 16 numbers, as
+    :func:`write_indexed_matrix_lines` writes).
 
-    ``#`` lines are comments. Returns a Trajectory with ``frame_ids`` 0..n-1.
+    ``#`` lines are comments. Returns a Trajectory with ``frame_ids`` the indices (0..n-1
+    without them).
 
     Raises:
         FormatError: a line with another count of numbers, a non-rigid matrix (naming the
@@ -263,21 +267,35 @@ def read_matrix_lines(path: str | os.PathLike[str], *, rigid_tol: float = RIGID_
     lines, _ = split_lines(read_text(path, what="matrix-lines trajectory"), comments=("#",))
     if not lines:
         raise FormatError("holds no poses", path=path)
-    poses = []
+    poses, ids = [], []
     for k, ln in enumerate(lines):
         tokens = tokenize(ln.text, None)
-        if len(tokens) not in (12, 16):
+        if len(tokens) not in (12, 16, 17):
             raise FormatError(
                 f"line {ln.number} (pose {k}) must hold 16 numbers (a 4x4 matrix, row-major), "
-                f"got {len(tokens)} fields",
+                f"optionally after a frame index, got {len(tokens)} fields",
                 path=path,
             )
         values = _numbers(ln, len(tokens), f"pose {k}", path)
+        if len(tokens) == 17:
+            if not float(values[0]).is_integer() or values[0] < 0:
+                raise FormatError(
+                    f"line {ln.number}: the frame index must be an integer >= 0, got {tokens[0]!r}",
+                    path=path,
+                )
+            ids.append(int(values[0]))
+            values = values[1:]
         M = np.vstack([values.reshape(-1, 4), [[0.0, 0.0, 0.0, 1.0]]])[:4]
         poses.append(
             matrix_to_pose(M, what=f"pose {k} (line {ln.number})", path=path, rigid_tol=rigid_tol)
         )
-    return Trajectory(poses)
+    if ids and len(ids) != len(poses):
+        raise FormatError(
+            "mixes lines with and without a frame index (17 and 16 fields)", path=path
+        )
+    if ids and len(set(ids)) != len(ids):
+        raise FormatError("repeats a frame index", path=path)
+    return Trajectory(poses, frame_ids=np.asarray(ids, dtype=np.int64) if ids else None)
 
 
 def write_matrix_lines(trajectory: Trajectory, path: str | os.PathLike[str]) -> None:
@@ -286,3 +304,12 @@ def write_matrix_lines(trajectory: Trajectory, path: str | os.PathLike[str]) -> 
     with atomic_write(path, "w", encoding="utf-8", newline="\n") as fh:
         for pose in tr.poses:
             fh.write(_matrix_text(pose.as_matrix(), rows=False))
+
+
+def write_indexed_matrix_lines(trajectory: Trajectory, path: str | os.PathLike[str]) -> None:
+    """Write one line per pose, atomically: the frame id, then the 16 numbers of the
+    camera-to-world 4x4, row-major (:func:`read_matrix_lines` reads it back)."""
+    tr = _check_trajectory(trajectory)
+    with atomic_write(path, "w", encoding="utf-8", newline="\n") as fh:
+        for i, pose in zip(np.asarray(tr.frame_ids).tolist(), tr.poses, strict=True):
+            fh.write(f"{int(i)} " + _matrix_text(pose.as_matrix(), rows=False))

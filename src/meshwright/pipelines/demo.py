@@ -1,31 +1,28 @@
-"""``meshwright demo``: the built-in synthetic scene, measured end to end and reported.
+"""``meshwright demo``: the RGB-D pipeline on the built-in synthetic sequence, measured.
 
 Steps: build the ground-truth scene (face relief, sphere, box, ground plane; metres) ->
-simulate a Kinect-like RGB-D sequence around it (known poses, depth noise ``sigma = k z²``,
-disparity quantisation, holes at grazing angles) -> back-project all frames into one world
-point cloud -> triangulate the first depth frame into a mesh -> measure both against the
-ground-truth surface -> write the artifacts, ``metrics.json`` and ``report.html``.
+simulate a Kinect-like RGB-D sequence around it (depth noise ``sigma = k z^2``, disparity
+quantisation, holes at grazing angles; the true poses are kept for the evaluation only) ->
+:func:`meshwright.pipelines.rgbd.run_rgbd`: the camera tracked frame to model (not given),
+the frames fused into a TSDF volume, a coloured mesh by marching cubes -> the trajectory and
+the surface measured against the ground truth in the report.
 """
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from meshwright.core.camera import Camera
+from meshwright.core.frames import RGBDFrame, Trajectory
 from meshwright.core.progress import info, status
-from meshwright.evaluate import distance_statistics, point_to_mesh_distances
-from meshwright.io import save
-from meshwright.io.depth import write_depth_image
-from meshwright.report.images import render_depth_colormap, save_image
-from meshwright.report.metrics import quantity
-from meshwright.report.run import open_run
-from meshwright.rgbd import frames_to_pointcloud
-from meshwright.surface import depth_frame_to_mesh
-from meshwright.synth import KinectNoise, default_rgbd_cameras, default_scene, rgbd_sequence
+from meshwright.pipelines.rgbd import RGBDConfig, run_rgbd
+from meshwright.synth import KinectNoise, default_scene, rgbd_sequence
+from meshwright.synth.rgbd import kinect_camera
+from meshwright.synth.viewpoints import orbit_cameras
 
 
 class DemoConfig(BaseModel):
@@ -34,16 +31,17 @@ class DemoConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     seed: int = Field(0, description="Seed of the scene texture and of all sensor noise.")
-    n_frames: int = Field(8, ge=2, le=60, description="RGB-D frames on the orbit.")
+    n_frames: int = Field(40, ge=2, le=400, description="RGB-D frames on the orbit.")
+    sweep_deg: float = Field(
+        100.0, gt=0, le=360, description="Azimuth the camera sweeps around the scene, degrees."
+    )
     width: int = Field(320, ge=32, le=1280, description="Frame width, pixels.")
     height: int = Field(240, ge=24, le=960, description="Frame height, pixels.")
     sigma_coeff: float = Field(
         1.425e-3, ge=0.0, description="Kinect depth noise k in sigma_z = k z^2, 1/m."
     )
-    max_jump: float = Field(
-        0.02, gt=0.0, description="Depth discontinuity that breaks the frame mesh, metres."
-    )
-    unit: str = Field("m", description="Length unit of every output (the scene is in metres).")
+    voxel: float = Field(0.006, gt=0, description="Voxel size of the fused volume, m.")
+    render: bool = Field(True, description="Render the model in the report.")
 
 
 @dataclass(frozen=True)
@@ -55,108 +53,62 @@ class DemoResult:
     metrics_path: Path
 
 
-def _mm(stats: dict[str, float]) -> dict[str, object]:
-    return {k: (int(v) if k == "count" else quantity(1000.0 * v, "mm")) for k, v in stats.items()}
+@dataclass(frozen=True, eq=False)
+class MemorySource:
+    """Frames held in memory, read like a folder of frames (see ``FrameSource``)."""
+
+    frames: tuple[RGBDFrame, ...]
+    camera: Camera
+    names: tuple[str, ...]
+    poses: Trajectory | None = None
+    layout: str = "synthetic"
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def read(self, i: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Depth (h, w) float32 metres and colour (h, w, 3) uint8 of frame ``i``."""
+        f = self.frames[i]
+        return np.asarray(f.depth, dtype=np.float32), f.color
+
+
+def demo_sequence(config: DemoConfig) -> tuple[MemorySource, Trajectory, object]:
+    """The synthetic sequence: frames (no poses given), the true trajectory, the true mesh."""
+    scene = default_scene(texture_seed=config.seed)
+    cams = orbit_cameras(
+        kinect_camera(config.width, config.height),
+        scene.center(),
+        n=config.n_frames,
+        distance=1.2,
+        elevation_deg=40.0,
+        start_deg=-config.sweep_deg / 2,
+        sweep_deg=config.sweep_deg,
+    )
+    seq = rgbd_sequence(
+        scene, cams, noise=KinectNoise(sigma_coeff=config.sigma_coeff), seed=config.seed
+    )
+    intr = cams[0].replace(R=np.eye(3), t=np.zeros(3), name="kinect")
+    names = tuple(f"frame-{i:06d}" for i in range(len(seq)))
+    return MemorySource(seq.frames, intr, names), seq.trajectory, scene.mesh()
 
 
 def run_demo(config: DemoConfig, out_dir: str | Path) -> DemoResult:
     """Run the demo into ``out_dir`` (created; files of an earlier run are replaced)."""
+    from meshwright.io import save
+
     out = Path(out_dir)
-    with open_run(
+    with status(f"simulating {config.n_frames} RGB-D frames of the built-in scene"):
+        source, truth_poses, truth = demo_sequence(config)
+    rgbd = RGBDConfig(voxel=config.voxel, max_depth=3.0, render=config.render)
+    result = run_rgbd(
+        rgbd,
+        source,
         out,
-        pipeline="demo",
-        config=config,
-        command=sys.argv,
-        title="meshwright demo: synthetic RGB-D scan of a known scene",
-    ) as run:
-        with status("building the ground-truth scene"):
-            scene = default_scene(texture_seed=config.seed)
-            truth = scene.mesh()
-        save(truth, run.path("ground_truth.ply"))
-        save(truth, run.path("ground_truth.glb"))
-        run.add_input("scene", "default_scene(): face relief, sphere, box, ground plane (m)")
-
-        cams = default_rgbd_cameras(
-            scene, n_frames=config.n_frames, width=config.width, height=config.height
-        )
-        noise = KinectNoise(sigma_coeff=config.sigma_coeff)
-        with status(f"simulating {config.n_frames} RGB-D frames"):
-            seq = rgbd_sequence(scene, cams, noise=noise, seed=config.seed)
-        save(list(cams), run.path("cameras.json"), unit="m")
-        save(seq.trajectory, run.path("trajectory.log"))
-        first = seq.frames[0]
-        write_depth_image(first.depth, run.path("frame_0000_depth.png"), depth_scale=1000.0)
-        save_image(np.asarray(first.color), run.path("frame_0000_color.png"))
-
-        cloud = frames_to_pointcloud(seq.frames)
-        err = point_to_mesh_distances(cloud.points, truth)
-        cloud = cloud.with_attribute("error", err)
-        save(cloud, run.path("cloud.ply"))
-        mesh = depth_frame_to_mesh(first, max_jump=config.max_jump)
-        mesh_err = point_to_mesh_distances(mesh.vertices, truth)
-        mesh = mesh.replace(vertex_attributes={**mesh.vertex_attributes, "error": mesh_err})
-        save(mesh, run.path("mesh_frame0.ply"))
-        save(mesh.replace(vertex_attributes={}), run.path("mesh_frame0.glb"))
-
-        depth_noisy = np.stack([f.depth for f in seq.frames])
-        both = (depth_noisy > 0) & (seq.depth_clean > 0)
-        resid = (depth_noisy - seq.depth_clean)[both]
-        z = seq.depth_clean[both]
-        expected = float(np.sqrt(np.mean(noise.expected_std(z) ** 2)))
-        seen = seq.depth_clean > 0
-        run.add_metrics(
-            {
-                "scene": {
-                    "parts": list(scene.part_names),
-                    "ground_truth_faces": truth.n_faces,
-                    "unit": config.unit,
-                },
-                "sensor": {
-                    "frames": len(seq),
-                    "image": f"{config.width}x{config.height}",
-                    "valid_depth_fraction": quantity(
-                        100.0 * both.sum() / max(seen.sum(), 1),
-                        "%",
-                        note="of the pixels that see a surface",
-                    ),
-                    "depth_noise_measured": quantity(1000.0 * float(resid.std()), "mm"),
-                    "depth_noise_model": quantity(
-                        1000.0 * expected, "mm", note="sqrt(mean((k z^2)^2 + step^2/12))"
-                    ),
-                    "mean_depth": quantity(float(z.mean()), "m"),
-                },
-                "cloud": {"points": len(cloud), "accuracy": _mm(distance_statistics(err))},
-                "mesh_frame0": {
-                    "vertices": mesh.n_vertices,
-                    "faces": mesh.n_faces,
-                    "area": quantity(mesh.area(), "m^2"),
-                    "accuracy": _mm(distance_statistics(mesh_err)),
-                },
-            }
-        )
-        run.add_summary("fused cloud: points", len(cloud))
-        run.add_summary("fused cloud: error RMS vs truth", _mm(distance_statistics(err))["rms"])
-        run.add_summary("mesh of frame 0: error RMS", _mm(distance_statistics(mesh_err))["rms"])
-        run.render("ground truth scene (vertex colours from the albedo)", truth, "truth_iso.png")
-        run.render("fused RGB-D point cloud, image colours", cloud, "cloud_iso.png", point_size=2.0)
-        run.render(
-            "point cloud coloured by distance to the ground truth (0..10 mm)",
-            cloud,
-            "cloud_error.png",
-            color_by="error",
-            value_range=(0.0, 0.01),
-            colormap="turbo",
-            point_size=2.0,
-        )
-        run.render("mesh of frame 0 (grid triangulation)", mesh, "mesh_frame0.png")
-        run.add_image("frame 0 colour", run.path("frame_0000_color.png"))
-        depth_png = run.path("frame_0000_depth_colormap.png")
-        save_image(render_depth_colormap(first.depth, unit="m"), depth_png)
-        run.add_image("frame 0 depth (0 = no measurement)", depth_png)
-        run.add_note(
-            "Accuracy is the distance from each measured point to the ground-truth surface; it "
-            "mixes the simulated Kinect noise with the back-projection, so it should match the "
-            "depth noise figures."
-        )
+        reference=truth_poses,
+        truth=truth,  # type: ignore[arg-type]
+        title="meshwright demo: a synthetic Kinect sequence, tracked, fused and measured",
+    )
+    save(truth, out / "ground_truth.ply")  # type: ignore[arg-type]
+    save(truth_poses, out / "ground_truth_trajectory.log")
     info(f"demo written to {out}")
-    return DemoResult(out, out / "report.html", out / "metrics.json")
+    return DemoResult(out, result.report, result.metrics_path)
