@@ -38,11 +38,12 @@ from meshwright.core.errors import ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.synth.face import FaceRelief
+from meshwright.synth.frustum import Frustum
 from meshwright.synth.parts import Box, Ground, Sphere
 from meshwright.synth.texture import part_noise
 
-Part = Ground | FaceRelief | Sphere | Box
-PART_TYPES = (Ground, FaceRelief, Sphere, Box)
+Part = Ground | FaceRelief | Sphere | Box | Frustum
+PART_TYPES = (Ground, FaceRelief, Sphere, Box, Frustum)
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,8 @@ class Scene:
         for p in parts:
             if not isinstance(p, PART_TYPES):
                 raise ValidationError(
-                    f"`parts` may hold Ground, FaceRelief, Sphere and Box, got {type(p).__name__}"
+                    "`parts` may hold Ground, FaceRelief, Sphere, Box and Frustum, got "
+                    f"{type(p).__name__}"
                 )
         grounds = [p for p in parts if isinstance(p, Ground)]
         if len(grounds) > 1:
@@ -323,7 +325,7 @@ def _scene_mesh(scene: Scene, res: float, gres: float) -> Mesh:
         start = add(v, f, i, n)
         face_rims.append(start + rim)
     for i, p in enumerate(scene.parts):
-        if isinstance(p, Sphere):
+        if isinstance(p, Sphere | Frustum):
             v, f = p.mesh(res)
             add(v, f, i, p.normals_at(v))
         elif isinstance(p, Box):
