@@ -323,7 +323,7 @@ def _pair_by_stem(
     return common, [colors[s] for s in common], notes
 
 
-def _scan_redwood(root: Path) -> _Scan:
+def _scan_redwood(root: Path, read_poses: bool) -> _Scan:
     match = root / "rgbd.match"
     if match.is_file():
         pairs = _pairs(root)
@@ -352,7 +352,7 @@ def _scan_redwood(root: Path) -> _Scan:
     candidates = sorted(root.glob("camera*.json")) + sorted(root.glob("*intrinsic*.json"))
     scan.intrinsics = candidates[0] if candidates else None
     log = root / "trajectory.log"
-    if log.is_file():
+    if read_poses and log.is_file():
         from meshwright.io.trajectory import read_redwood_log
 
         tr = read_redwood_log(log)
@@ -367,7 +367,7 @@ def _scan_redwood(root: Path) -> _Scan:
     return scan
 
 
-def _scan_7scenes(root: Path) -> _Scan:
+def _scan_7scenes(root: Path, read_poses: bool) -> _Scan:
     depths = {p.name[: -len(".depth.png")]: p for p in sorted(root.glob("*.depth.png"))}
     colors = {}
     for stem in depths:
@@ -390,7 +390,7 @@ def _scan_7scenes(root: Path) -> _Scan:
             break
     pose_files = [root / f"{s}.pose.txt" for s in names]
     have = [p.is_file() for p in pose_files]
-    if any(have):
+    if read_poses and any(have):
         if not all(have):
             missing = [p.name for p, h in zip(pose_files, have, strict=True) if not h]
             raise FormatError(
@@ -522,7 +522,7 @@ def poses_at_times(
     return Trajectory(poses, t[ids] if ids else np.zeros(0), np.asarray(ids, dtype=np.int64), {})
 
 
-def _scan_tum(root: Path) -> _Scan:
+def _scan_tum(root: Path, read_poses: bool) -> _Scan:
     d_stamps, d_files = _read_stamped_list(root / "depth.txt")
     rgb = root / "rgb.txt"
     if rgb.is_file():
@@ -566,7 +566,7 @@ def _scan_tum(root: Path) -> _Scan:
             scan.intrinsics = root / name
             break
     gt = root / "groundtruth.txt"
-    if gt.is_file():
+    if read_poses and gt.is_file():
         from meshwright.io.trajectory import read_tum
 
         assert scan.timestamps is not None
@@ -919,7 +919,7 @@ def open_rgbd_folder(
     layout = _detect(root)
     if layout is None:
         raise _no_layout(root, entries)
-    scan = _SCANNERS[layout](root)
+    scan = _SCANNERS[layout](root, poses is None)
     n_all = len(scan.depth)
     if n_all == 0:
         raise FormatError(f"holds no depth image ({layout} layout)", path=root)
