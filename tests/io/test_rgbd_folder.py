@@ -298,8 +298,8 @@ def test_parse_intrinsics_forms(tmp_path: Path) -> None:
     cam = parse_intrinsics("585, 586,320,240", width=640, height=480)
     assert (cam.fx, cam.fy, cam.cx, cam.cy, cam.width) == (585, 586, 320, 240, 640)
     o3d = tmp_path / "o3d.json"
-    o3d.write_text(json.dumps({"width": 640, "height": 480,
-                               "intrinsic_matrix": [525, 0, 0, 0, 525, 0, 319.5, 239.5, 1]}))  # fmt: skip
+    k = [525, 0, 0, 0, 525, 0, 319.5, 239.5, 1]
+    o3d.write_text(json.dumps({"width": 640, "height": 480, "intrinsic_matrix": k}))
     assert parse_intrinsics(o3d, width=640, height=480).cx == 319.5
     mw = tmp_path / "cams.json"
     write_cameras([Camera(640, 480, [[500, 0, 300], [0, 501, 200], [0, 0, 1]])], mw)
@@ -317,8 +317,8 @@ def test_parse_intrinsics_bad(tmp_path: Path) -> None:
     with pytest.raises(ValidationError, match=r"principal point \(640, 480\) lies outside"):
         parse_intrinsics("1170,1170,640,480", width=640, height=480)
     o3d = tmp_path / "o3d.json"
-    o3d.write_text(json.dumps({"width": 1280, "height": 960,
-                               "intrinsic_matrix": [1050, 0, 0, 0, 1050, 0, 639.5, 479.5, 1]}))  # fmt: skip
+    k = [1050, 0, 0, 0, 1050, 0, 639.5, 479.5, 1]
+    o3d.write_text(json.dumps({"width": 1280, "height": 960, "intrinsic_matrix": k}))
     with pytest.raises(FormatError, match=r"for 1280x960 images but the depth images are 640x480"):
         parse_intrinsics(o3d, width=640, height=480)
     bad = tmp_path / "k.txt"
