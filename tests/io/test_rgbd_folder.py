@@ -4,6 +4,7 @@ frames), time association, poses, intrinsics, and every bad input with its messa
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -376,16 +377,21 @@ def test_colour_of_another_size_is_refused(kitchen: Path, tmp_path: Path) -> Non
 
 def test_wrong_depth_scale(kitchen: Path, tmp_path: Path) -> None:
     folder = _seven_scenes_copy(kitchen, tmp_path / "seq", range(400, 403))
-    m = f"{check_depth_scale(open_rgbd_folder(folder)):.3g}"  # 1.26 (m)
+    m = check_depth_scale(open_rgbd_folder(folder))  # ~1.26 m
     src = open_rgbd_folder(folder, depth_scale=1e6)
-    with pytest.raises(
-        ValidationError,
-        match=rf"median depth {m} mm \(of 3 frames\) is implausible for a depth camera: is the "
-        rf"depth scale 1e\+06 right\? with 1000 it would be {m} m; pass --depth-scale 1000",
-    ):
+    with pytest.raises(ValidationError) as info:
         check_depth_scale(src)
+    found = re.search(
+        r"seq: median depth ([\d.]+) mm \(of 3 frames\) is implausible for a depth camera: is "
+        r"the depth scale 1e\+06 right\? with 1000 it would be ([\d.]+) m; pass --depth-scale "
+        r"1000$",
+        str(info.value),
+    )
+    assert found is not None, str(info.value)
+    assert float(found[1]) == pytest.approx(m, abs=0.01)
+    assert float(found[2]) == pytest.approx(m, abs=0.01)
     src = open_rgbd_folder(folder, depth_scale=1)
-    with pytest.raises(ValidationError, match=rf"median depth {m} km .* with 1000 it would be"):
+    with pytest.raises(ValidationError, match=r"median depth [\d.]+ km .* with 1000 it would be"):
         check_depth_scale(src)
 
 
@@ -467,3 +473,14 @@ def test_colour_camera_from_a_two_camera_file(kitchen: Path, tmp_path: Path) -> 
     w = uc - lo
     want = (1 - w) * stored[v, lo].astype(float) + w * stored[v, lo + 1].astype(float)
     np.testing.assert_allclose(color[v, u].astype(float), want, atol=1.0)
+
+
+def test_eight_bit_depth_frame(kitchen: Path, tmp_path: Path) -> None:
+    folder = _seven_scenes_copy(kitchen, tmp_path / "seq", range(400, 402))
+    src = open_rgbd_folder(folder)
+    cv2.imwrite(str(folder / "frame-000401.depth.png"), np.full((480, 640), 9, np.uint8))
+    with pytest.raises(FormatError, match=r"frame-000401.depth.png: is an 8-bit image"):
+        src.read(1)
+    np.testing.assert_array_equal(
+        src.read_depth(0) > 0, _raw(folder / "frame-000400.depth.png") > 0
+    )

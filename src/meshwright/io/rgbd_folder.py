@@ -55,6 +55,7 @@ from meshwright.core.frames import RGBDFrame, Trajectory
 from meshwright.core.transform import RigidTransform
 from meshwright.io._textlines import read_text, split_lines, tokenize
 from meshwright.io.depth import (
+    _decode,
     _images,
     _pairs,
     read_color_image,
@@ -172,16 +173,18 @@ class RGBDSource:
             FormatError: an unreadable image, or one of another size than the camera.
         """
         path = self.depth_paths[self._index(i)]
-        depth = read_depth_image(path, depth_scale=self.depth_scale)
-        if depth.shape != (self.height, self.width):
+        raw = _decode(path)
+        if raw.dtype != np.uint16 or raw.ndim != 2:  # the depth reader says what is wrong
+            raw = np.rint(read_depth_image(path, depth_scale=1.0)).astype(np.uint16)
+        if raw.shape != (self.height, self.width):
             raise FormatError(
-                f"depth image is {depth.shape[1]}x{depth.shape[0]} but the depth camera and "
+                f"depth image is {raw.shape[1]}x{raw.shape[0]} but the depth camera and "
                 f"the other depth images are {self.width}x{self.height}: every frame of a "
                 "sequence must have the same size (remove or resize this frame)",
                 path=path,
             )
-        out = depth.astype(np.float32)
-        out[np.rint(depth * self.depth_scale) >= 65535] = 0.0
+        out = np.multiply(raw, np.float32(1.0 / self.depth_scale), dtype=np.float32)
+        out[raw == 65535] = 0.0
         return out
 
     def read_color(self, i: int) -> np.ndarray | None:
