@@ -11,6 +11,7 @@ from meshwright.core.frames import Trajectory
 from meshwright.evaluate import (
     absolute_trajectory_error,
     align_trajectory,
+    position_errors,
     relative_pose_error,
 )
 
@@ -41,7 +42,7 @@ def test_ate_of_a_constant_offset_after_the_first_frame() -> None:
         assert ate["mean"] == pytest.approx(0.05 * (n - 1) / n, abs=1e-12)
         assert ate["median"] == pytest.approx(0.05, abs=1e-12)
         assert ate["max"] == pytest.approx(0.05, abs=1e-12)
-        assert ate["frames"] == n and ate["missing"] == 0
+        assert set(ate) == {"rmse", "mean", "median", "max"}
     # a pure translation of all positions: the se3 alignment explains all but the first
     se3 = absolute_trajectory_error(est, truth, align="se3")
     assert se3["rmse"] < absolute_trajectory_error(est, truth)["rmse"]
@@ -100,7 +101,9 @@ def test_missing_frames_and_trajectory_input() -> None:
     est[1:, :3, 3] += [0.0, 0.02, 0.0]
     est[4] = np.nan  # a frame tracking did not place
     ate = absolute_trajectory_error(est, truth)
-    assert ate["frames"] == 9 and ate["missing"] == 1
+    err = position_errors(est, truth)
+    assert np.isnan(err[4]) and np.isfinite(np.delete(err, 4)).all()
+    np.testing.assert_allclose(np.delete(err, 4), [0.0] + [0.02] * 8, atol=1e-12)
     assert ate["rmse"] == pytest.approx(0.02 * np.sqrt(8 / 9), abs=1e-12)
     assert relative_pose_error(est, truth)["pairs"] == 7  # pairs (3, 4) and (4, 5) dropped
     tr = Trajectory([RigidTransform.from_matrix(m) for m in truth])

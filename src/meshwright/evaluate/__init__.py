@@ -6,6 +6,7 @@ from meshwright.evaluate.stereo import StereoEvaluation, evaluate_disparity, rea
 from meshwright.evaluate.trajectory import (
     absolute_trajectory_error,
     align_trajectory,
+    position_errors,
     relative_pose_error,
 )
 
@@ -16,6 +17,7 @@ __all__ = [
     "distance_statistics",
     "evaluate_disparity",
     "point_to_mesh_distances",
+    "position_errors",
     "read_ground_truth",
     "relative_pose_error",
 ]

@@ -28,7 +28,12 @@ import numpy as np
 from meshwright.core.errors import TooFewPointsError, ValidationError
 from meshwright.core.frames import Trajectory
 
-__all__ = ["absolute_trajectory_error", "align_trajectory", "relative_pose_error"]
+__all__ = [
+    "absolute_trajectory_error",
+    "align_trajectory",
+    "position_errors",
+    "relative_pose_error",
+]
 
 Alignment = Literal["first", "se3", "none"]
 
@@ -88,6 +93,17 @@ def align_trajectory(estimated: Any, truth: Any, *, align: Alignment = "first") 
     return _umeyama_rigid(E[ok, :3, 3], T[ok, :3, 3])
 
 
+def position_errors(estimated: Any, truth: Any, *, align: Alignment = "first") -> np.ndarray:
+    """(n,) distance of each estimated camera position from the true one after the
+    alignment, metres; NaN for frames without both poses (per-frame plots)."""
+    E, T, ok = _pair(estimated, truth)
+    M = align_trajectory(E, T, align=align)
+    err = np.full(len(E), np.nan)
+    p = E[ok, :3, 3] @ M[:3, :3].T + M[:3, 3]
+    err[ok] = np.linalg.norm(p - T[ok, :3, 3], axis=1)
+    return err
+
+
 def absolute_trajectory_error(
     estimated: Any, truth: Any, *, align: Alignment = "first"
 ) -> dict[str, float]:
@@ -95,27 +111,23 @@ def absolute_trajectory_error(
 
     Args:
         estimated, truth: (n, 4, 4) camera-to-world poses of the same frames (or
-            Trajectory); NaN poses are left out.
+            Trajectory); frames with a NaN pose are left out (see :func:`position_errors`
+            for the per-frame errors and which frames they are).
         align: ``"first"``, ``"se3"`` or ``"none"`` (see the module docstring).
 
     Returns:
-        dict: ``rmse``, ``mean``, ``median``, ``max`` (m) of the position errors, ``frames``
-        (frames compared) and ``missing`` (frames left out for a NaN pose).
+        dict: ``rmse``, ``mean``, ``median``, ``max`` of the position errors (all metres).
 
     Raises:
         ValidationError: shapes that differ; TooFewPointsError: nothing to compare.
     """
-    E, T, ok = _pair(estimated, truth)
-    M = align_trajectory(E, T, align=align)
-    p = E[ok, :3, 3] @ M[:3, :3].T + M[:3, 3]
-    err = np.linalg.norm(p - T[ok, :3, 3], axis=1)
+    all_err = position_errors(estimated, truth, align=align)
+    err = all_err[np.isfinite(all_err)]
     return {
         "rmse": float(np.sqrt(np.mean(err**2))),
         "mean": float(err.mean()),
         "median": float(np.median(err)),
         "max": float(err.max()),
-        "frames": int(ok.sum()),
-        "missing": int((~ok).sum()),
     }
 
 
@@ -135,7 +147,7 @@ def relative_pose_error(estimated: Any, truth: Any, *, delta: int = 1) -> dict[s
     Returns:
         dict: ``translation_rmse``, ``translation_mean``, ``translation_median``,
         ``translation_max`` (m), ``rotation_rmse_deg``, ``rotation_mean_deg``,
-        ``rotation_max_deg`` and ``pairs`` (pairs compared).
+        ``rotation_max_deg`` and ``pairs`` (the number of pairs compared).
 
     Raises:
         ValidationError: shapes that differ, a bad ``delta``; TooFewPointsError: no pair.

@@ -57,7 +57,7 @@ def prepare_depth(
     """Depth range and bilateral filtering of one depth image.
 
     Args:
-        depth: (h, w) depth in metres; 0 or NaN = invalid.
+        depth: (h, w) depth in metres; 0, NaN or inf = invalid.
         min_depth, max_depth: valid range in metres; depths outside become 0.
         bilateral_sigma_depth: range sigma, metres (0 = no filtering).
         bilateral_sigma_px: spatial sigma, pixels (0 = no filtering); the window is
@@ -65,10 +65,11 @@ def prepare_depth(
 
     Returns:
         (h, w) float32 metres, 0 = invalid: exactly the valid pixels of the input within the
-        range stay valid (the filter fills no hole and removes no pixel).
+        range stay valid (the filter fills no hole and removes no pixel); NaN and infinite
+        depths count as invalid.
 
     Raises:
-        ValidationError: not an (h, w) array, negative or infinite depths, a bad range.
+        ValidationError: not an (h, w) array, negative depths, a bad range.
     """
     import cv2
 
@@ -81,20 +82,21 @@ def prepare_depth(
         raise ValidationError(f"`max_depth` ({hi:g} m) must exceed `min_depth` ({lo:g} m)")
     sd = _number(bilateral_sigma_depth, "bilateral_sigma_depth")
     sp = _number(bilateral_sigma_px, "bilateral_sigma_px")
-    if np.isinf(d).any():
-        raise ValidationError(f"`depth` holds {int(np.isinf(d).sum())} infinite values")
-    valid = np.isfinite(d) & (d > 0) & (d >= lo) & (d <= hi)
-    if np.any(np.isfinite(d) & (d < 0)):
+    if np.any(d < 0):
         raise ValidationError("`depth` holds negative values; depth is >= 0 metres")
-    out = np.where(valid, d, np.float32(0.0)).astype(np.float32)
+    # NaN fails every comparison; +inf fails d <= max_depth unless max_depth is inf
+    low = lo if lo > 0 else float(np.nextafter(np.float32(0), np.float32(1)))
+    valid = (d >= np.float32(low)) & (d <= np.float32(hi)) & (d < np.float32(np.inf))
+    zero = np.float32(0.0)
+    out = np.where(valid, d, zero)
     if sd == 0 or sp == 0 or not valid.any():
         return out
     size = 2 * math.ceil(1.5 * sp) + 1
     # invalid pixels are set so far beyond every valid depth that their range weight is 0
-    far = float(out[valid].max()) + max(1.0, 40.0 * sd)
-    filled = np.where(valid, out, np.float32(far)).astype(np.float32)
-    filtered = cv2.bilateralFilter(filled, size, sd, sp)
-    return np.where(valid, filtered, np.float32(0.0)).astype(np.float32)
+    far = np.float32(float(out.max()) + max(1.0, 40.0 * sd))
+    filtered = np.asarray(cv2.bilateralFilter(np.where(valid, d, far), size, sd, sp))
+    filtered[~valid] = zero
+    return filtered
 
 
 def intensity_of(color: Any) -> np.ndarray:
