@@ -233,6 +233,15 @@ def test_tum_layout_time_association(kitchen: Path, tmp_path: Path) -> None:
     assert any("1 of 4 frames have no pose" in n for n in src.notes)
     src = open_rgbd_folder(folder, intrinsics="517.3,516.5,318.6,255.3")
     assert src.camera.fx == 517.3 and not any("default" in n for n in src.notes)
+    # the ground truth given as --poses is associated by time too, also for a selection
+    moved = tmp_path / "gt.txt"
+    shutil.move(folder / "groundtruth.txt", moved)
+    assert open_rgbd_folder(folder).poses is None
+    src = open_rgbd_folder(folder, poses=moved, first=1, count=2)
+    assert src.poses is not None and src.poses.frame_ids.tolist() == [0, 1]
+    P = src.pose(0)
+    assert P is not None
+    np.testing.assert_allclose(P[:3, 3], expected["1"][:3], atol=1e-9)
 
 
 def test_associate_is_greedy_by_time_difference() -> None:

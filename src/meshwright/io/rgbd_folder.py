@@ -810,7 +810,7 @@ def _given_poses(poses: Any, scan: _Scan, first: int, stop: int) -> Trajectory:
                 f"poses must be a file, a Trajectory or an (n, 4, 4) array, got shape {M.shape}"
             )
         tr = Trajectory([RigidTransform.from_matrix(m) for m in M])
-    if tr.timestamps is not None and scan.timestamps is not None and len(tr) not in (n_all, n_sel):
+    if tr.timestamps is not None and scan.timestamps is not None:  # TUM poses, TUM frames
         return _by_time(tr, scan, where if isinstance(where, Path) else scan.depth[0].parent)
     if len(tr) == n_all:
         return tr.replace(frame_ids=np.arange(n_all), timestamps=None)
