@@ -1,10 +1,12 @@
 """An open truncated cone standing on its small end (a bucket, seed 001's object 2).
 
 A scene part like those of :mod:`meshwright.synth.parts`: a frustum with a vertical axis
-through ``center`` (x, y), its bottom disc (radius ``bottom_radius``) at ``z = base`` and its
-open rim (radius ``top_radius``) at ``z = base + height``. The surface is the conical wall
-(zero thickness: both its outside and inside can be seen) and the bottom disc; the solid used
-to hide other parts' surface (the ground under the bucket) is the filled frustum.
+through ``center`` (x, y), its wall from ``z = base`` (radius ``bottom_radius``) to the open
+rim (radius ``top_radius``) at ``z = base + height``, and its bottom disc raised by
+``bottom_height`` inside the wall (as a bucket's is; a disc level with the floor would tie with
+it). The surface is the conical wall (zero thickness: both its outside and inside can be seen)
+and the bottom disc; the solid used to hide other parts' surface (the ground under the bucket)
+is the filled frustum.
 
 Ray/cone intersection is the textbook quadratic of ``x² + y² = (r0 + k z)²`` in float64; the
 distances work in the meridian half-plane ``(rho, z)``, where the surface is two segments.
@@ -43,7 +45,9 @@ class Frustum:
         center: (x, y) of the axis, metres.
         base: height of the bottom disc, metres.
         bottom_radius, top_radius: radii at the bottom and at the rim, metres (> 0).
-        height: from bottom to rim, metres (> 0).
+        height: from the wall's foot to the rim, metres (> 0).
+        bottom_height: height of the bottom disc above the wall's foot, metres (>= 0, below
+            ``height``).
         color: linear RGB base colour of the wall (bands and noise are added).
     """
 
@@ -52,6 +56,7 @@ class Frustum:
     bottom_radius: float = 0.1524
     top_radius: float = 0.1829
     height: float = 0.3658
+    bottom_height: float = 0.01
     color: tuple[float, float, float] = (0.80, 0.22, 0.16)
     kind: ClassVar[str] = "bucket"
 
@@ -61,8 +66,12 @@ class Frustum:
         for name in ("bottom_radius", "top_radius", "height"):
             object.__setattr__(self, name, check_positive(getattr(self, name), name))
         object.__setattr__(self, "color", as_color(self.color, "color"))
-        if self.top_radius == self.bottom_radius and self.height <= 0:  # pragma: no cover
-            raise ValidationError("a frustum needs a height > 0 m")
+        zb = as_tuple(self.bottom_height, "bottom_height", 1)[0]
+        if not 0.0 <= zb < self.height:
+            raise ValidationError(
+                f"`bottom_height` must be in [0, height = {self.height:g}) m, got {zb:g}"
+            )
+        object.__setattr__(self, "bottom_height", zb)
 
     # -- geometry helpers -------------------------------------------------------------------
     @property
@@ -75,8 +84,17 @@ class Frustum:
         rho = np.hypot(p[:, 0] - self.center[0], p[:, 1] - self.center[1])
         return rho, p[:, 2] - self.base
 
+    @property
+    def disc_radius(self) -> float:
+        """Radius of the bottom disc (the wall's radius at ``bottom_height``)."""
+        return self.bottom_radius + self.slope * self.bottom_height
+
     def _wall_distance(self, rho: np.ndarray, z: np.ndarray) -> np.ndarray:
         return _segment_distance(rho, z, (self.bottom_radius, 0.0), (self.top_radius, self.height))
+
+    def _disc_distance(self, rho: np.ndarray, z: np.ndarray) -> np.ndarray:
+        zb = self.bottom_height
+        return _segment_distance(rho, z, (0.0, zb), (self.disc_radius, zb))
 
     # -- part interface ---------------------------------------------------------------------
     def intersect(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -101,9 +119,10 @@ class Frustum:
                 z = qz + t * dz
                 ok = np.isfinite(t) & (t > T_MIN) & (z >= 0.0) & (z <= h) & (r0 + k * z >= 0)
                 best = np.where(ok & (t < best), t, best)
-            t_bot = -qz / dz
+            t_bot = (self.bottom_height - qz) / dz
             px, py = qx + t_bot * dx, qy + t_bot * dy
-            ok = np.isfinite(t_bot) & (t_bot > T_MIN) & (px * px + py * py <= r0 * r0)
+            rb = self.disc_radius
+            ok = np.isfinite(t_bot) & (t_bot > T_MIN) & (px * px + py * py <= rb * rb)
         best = np.where(ok & (t_bot < best), t_bot, best)
         p = o + np.where(np.isfinite(best), best, 0.0)[:, None] * d
         return best, self.normals_at(p)
@@ -112,7 +131,7 @@ class Frustum:
         """(n, 3) outward normals of the solid: the wall's, or -z on the bottom disc."""
         rho, z = self._meridian(points)
         wall = self._wall_distance(rho, z)
-        bottom = _segment_distance(rho, z, (0.0, 0.0), (self.bottom_radius, 0.0))
+        bottom = self._disc_distance(rho, z)
         safe = np.where(rho > 0, rho, 1.0)
         n = np.column_stack(
             [
@@ -128,21 +147,21 @@ class Frustum:
     def surface_distance(self, points: np.ndarray) -> np.ndarray:
         """(n,) distance from each point to the wall or the bottom disc."""
         rho, z = self._meridian(points)
-        bottom = _segment_distance(rho, z, (0.0, 0.0), (self.bottom_radius, 0.0))
-        return np.minimum(self._wall_distance(rho, z), bottom)
+        return np.minimum(self._wall_distance(rho, z), self._disc_distance(rho, z))
 
     def solid_sdf(self, points: np.ndarray) -> np.ndarray:
         """(n,) signed distance to the filled frustum (negative inside)."""
         rho, z = self._meridian(points)
         top = _segment_distance(rho, z, (0.0, self.height), (self.top_radius, self.height))
-        dist = np.minimum(self.surface_distance(points), top)
+        foot = _segment_distance(rho, z, (0.0, 0.0), (self.bottom_radius, 0.0))
+        dist = np.minimum(np.minimum(self._wall_distance(rho, z), top), foot)
         inside = (z >= 0) & (z <= self.height) & (rho <= self.bottom_radius + self.slope * z)
         return np.where(inside, -dist, dist)
 
     def area(self) -> float:
         slant = math.hypot(self.top_radius - self.bottom_radius, self.height)
         return math.pi * (self.bottom_radius + self.top_radius) * slant + math.pi * (
-            self.bottom_radius**2
+            self.disc_radius**2
         )
 
     def bounds(self) -> np.ndarray:
@@ -159,8 +178,8 @@ class Frustum:
         u = rng.uniform(size=n)
         # wall: the radius grows linearly along the slant, density proportional to it
         s = (np.sqrt(r0 * r0 + u * (r1 * r1 - r0 * r0)) - r0) / (r1 - r0) if r1 != r0 else u
-        radius = np.where(on_wall, r0 + s * (r1 - r0), r0 * np.sqrt(u))
-        z = np.where(on_wall, s * self.height, 0.0)
+        radius = np.where(on_wall, r0 + s * (r1 - r0), self.disc_radius * np.sqrt(u))
+        z = np.where(on_wall, s * self.height, self.bottom_height)
         a = rng.uniform(0.0, 2.0 * np.pi, size=n)
         return np.column_stack(
             [
@@ -198,24 +217,26 @@ class Frustum:
         index = np.arange(n_s * (n_a + 1)).reshape(n_s, n_a + 1)
         index[:, n_a] = index[:, 0]
         faces = index.ravel()[faces]
-        # bottom disc: rings down to the centre, the outer ring is the wall's row 0
-        n_r = max(1, math.ceil(r0 / res))
+        # bottom disc: rings from the wall's radius at bottom_height down to the centre
+        rb, zb = self.disc_radius, self.bottom_height
+        n_r = max(1, math.ceil(rb / res))
         verts = [wall]
-        ring_prev = index[0, :n_a]
         offset = len(wall)
         tri = [faces]
-        for j in range(n_r - 1, 0, -1):
-            rr = r0 * j / n_r
-            ring = np.column_stack([rr * np.cos(a[:n_a]), rr * np.sin(a[:n_a]), np.zeros(n_a)])
+        nxt = np.roll(np.arange(n_a), -1)
+        ring_prev = None
+        for j in range(n_r, 0, -1):
+            rr = rb * j / n_r
+            ring = np.column_stack([rr * np.cos(a[:n_a]), rr * np.sin(a[:n_a]), np.full(n_a, zb)])
             verts.append(ring)
             ring_idx = offset + np.arange(n_a)
             offset += n_a
-            nxt = np.roll(np.arange(n_a), -1)
-            tri.append(np.column_stack([ring_prev, ring_idx, ring_idx[nxt]]))
-            tri.append(np.column_stack([ring_prev, ring_idx[nxt], ring_prev[nxt]]))
+            if ring_prev is not None:
+                tri.append(np.column_stack([ring_prev, ring_idx, ring_idx[nxt]]))
+                tri.append(np.column_stack([ring_prev, ring_idx[nxt], ring_prev[nxt]]))
             ring_prev = ring_idx
-        verts.append(np.zeros((1, 3)))
-        nxt = np.roll(np.arange(n_a), -1)
+        assert ring_prev is not None
+        verts.append(np.array([[0.0, 0.0, zb]]))
         tri.append(np.column_stack([ring_prev, np.full(n_a, offset), ring_prev[nxt]]))
         v = np.concatenate(verts)
         used = np.unique(np.concatenate(tri).ravel())

@@ -192,7 +192,7 @@ def seed_cameras(name: str, *, width: int = 640, height: int = 480) -> tuple[Cam
     """The thesis' viewpoints for scene ``name`` (a Kinect, 640 x 480 by default).
 
     Objects: a camera on a circle around the object, looking at its centre (chair: the front,
-    1.5 m, 20 deg down; bucket: 0, 135 and 225 deg, 1.0 m, 35 deg down; sofa: front, right,
+    1.5 m, 20 deg down; bucket: 0, 135 and 225 deg, 1.15 m, 35 deg down; sofa: front, right,
     back, left, 1.6 m, 30 deg down). Rooms: a Kinect at 1.3 m height looking at each side.
     """
     kinect = kinect_camera(width, height)
@@ -202,7 +202,7 @@ def seed_cameras(name: str, *, width: int = 640, height: int = 480) -> tuple[Cam
                           name="front"),)  # fmt: skip
     if name == "bucket":
         return tuple(
-            view_from(kinect, (0.0, 0.0, 0.18), distance=1.0, azimuth_deg=a, elevation_deg=35.0,
+            view_from(kinect, (0.0, 0.0, 0.18), distance=1.15, azimuth_deg=a, elevation_deg=35.0,
                       name=f"bucket_{a:03d}")
             for a in (0, 135, 225)
         )  # fmt: skip
