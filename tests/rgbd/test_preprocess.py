@@ -3,6 +3,8 @@ intensity, and colour registration through an offset colour camera (exact on syn
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -120,3 +122,47 @@ def test_register_color_other_resolution_and_subpixel_shift() -> None:
     assert np.abs(out[inside].astype(np.float64) - want).max() <= 1.0  # remap's fixed point
     outside = (uu < -0.5) | (uu >= 639.5) | (vv < -0.5) | (vv >= 479.5)
     assert outside.any() and not seen[outside].any() and not out[outside].any()
+
+
+def _reprojection_gap(source: object, a: int, b: int, sigma: float) -> float:
+    """Median |z_b(project(frame a)) - z| (m) of two posed frames after prepare_depth."""
+    from meshwright.io.rgbd_folder import RGBDSource
+
+    assert isinstance(source, RGBDSource)
+    da = prepare_depth(source.read_depth(a), min_depth=0.2, max_depth=4.0,
+                       bilateral_sigma_depth=sigma)  # fmt: skip
+    db = prepare_depth(source.read_depth(b), min_depth=0.2, max_depth=4.0,
+                       bilateral_sigma_depth=sigma)  # fmt: skip
+    Kd = source.camera.K
+    v, u = np.mgrid[0 : da.shape[0] : 2, 0 : da.shape[1] : 2]
+    z = da[v, u].astype(np.float64)
+    m = z > 0
+    pts = np.column_stack([
+        (u[m] - Kd[0, 2]) / Kd[0, 0] * z[m], (v[m] - Kd[1, 2]) / Kd[1, 1] * z[m], z[m],
+        np.ones(int(m.sum())),
+    ])  # fmt: skip
+    pa, pb = source.pose(a), source.pose(b)
+    assert pa is not None and pb is not None
+    q = pts @ (np.linalg.inv(pb) @ pa).T
+    ub = np.round(Kd[0, 0] * q[:, 0] / q[:, 2] + Kd[0, 2]).astype(int)
+    vb = np.round(Kd[1, 1] * q[:, 1] / q[:, 2] + Kd[1, 2]).astype(int)
+    ok = (ub >= 0) & (ub < da.shape[1]) & (vb >= 0) & (vb < da.shape[0])
+    gap = db[vb[ok], ub[ok]] - q[ok, 2]
+    gap = gap[(db[vb[ok], ub[ok]] > 0) & (np.abs(gap) < 0.05)]
+    return float(np.median(np.abs(gap)))
+
+
+@pytest.mark.slow
+def test_bilateral_makes_real_frames_agree(data_dir: Path) -> None:
+    """Redwood (ICL-NUIM, simulated Kinect noise, exact poses): two consecutive frames agree
+    to ~5 mm raw and ~1.7 mm filtered (median depth gap after reprojection)."""
+    from meshwright.io.rgbd_folder import open_rgbd_folder
+
+    folder = data_dir / "rgbd/redwood_livingroom1_5frames"
+    if not folder.is_dir():
+        pytest.skip("redwood_livingroom1_5frames not in the data folder")
+    source = open_rgbd_folder(folder)
+    for a, b in ((0, 1), (3, 4)):
+        raw = _reprojection_gap(source, a, b, 0.0)
+        filtered = _reprojection_gap(source, a, b, 0.03)
+        assert raw > 0.003 and filtered < 0.5 * raw
