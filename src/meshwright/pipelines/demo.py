@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from meshwright.core.camera import Camera
 from meshwright.core.frames import RGBDFrame, Trajectory
+from meshwright.core.mesh import Mesh
 from meshwright.core.progress import info, status
 from meshwright.pipelines.rgbd import RGBDConfig, run_rgbd
 from meshwright.synth import KinectNoise, default_scene, rgbd_sequence
@@ -72,7 +73,7 @@ class MemorySource:
         return np.asarray(f.depth, dtype=np.float32), f.color
 
 
-def demo_sequence(config: DemoConfig) -> tuple[MemorySource, Trajectory, object]:
+def demo_sequence(config: DemoConfig) -> tuple[MemorySource, Trajectory, Mesh]:
     """The synthetic sequence: frames (no poses given), the true trajectory, the true mesh."""
     scene = default_scene(texture_seed=config.seed)
     cams = orbit_cameras(
@@ -105,10 +106,10 @@ def run_demo(config: DemoConfig, out_dir: str | Path) -> DemoResult:
         source,
         out,
         reference=truth_poses,
-        truth=truth,  # type: ignore[arg-type]
+        truth=truth,
         title="meshwright demo: a synthetic Kinect sequence, tracked, fused and measured",
     )
-    save(truth, out / "ground_truth.ply")  # type: ignore[arg-type]
+    save(truth, out / "ground_truth.ply")
     save(truth_poses, out / "ground_truth_trajectory.log")
     info(f"demo written to {out}")
     return DemoResult(out, result.report, result.metrics_path)

@@ -153,11 +153,11 @@ def _loop_closure(
 ) -> tuple[dict[int, np.ndarray], dict[str, Any]]:
     """Pose-graph optimisation over the keyframes; returns the corrected poses of all placed
     frames and what it found."""
-    from meshwright.rgbd.pose_graph import close_loops
-
     poses = {r.index: r.pose for r in fusion.placed() if r.pose is not None}
     if not config.loop_closure or config.poses == "given" or len(fusion.keyframes) < 3:
         return poses, {"run": False}
+    from meshwright.rgbd.pose_graph import close_loops
+
     corrected, found = close_loops(
         poses, fusion.keyframes, np.asarray(source.camera.K, dtype=np.float64), voxel=config.voxel
     )
@@ -238,7 +238,7 @@ def _frame_clouds(
             depth,
             min_depth=config.min_depth,
             max_depth=config.max_depth,
-            bilateral_sigma_depth=config.bilateral_sigma_depth if config.bilateral else None,
+            bilateral_sigma_depth=config.bilateral_sigma_depth if config.bilateral else 0.0,
             bilateral_sigma_px=config.bilateral_sigma_px,
         )
         w2c = np.linalg.inv(poses[i])

@@ -35,10 +35,17 @@ class FrameSource(Protocol):
     ``camera`` (intrinsics), ``names``, ``poses`` (given camera-to-world poses or None),
     ``layout`` (a word for the log)."""
 
-    camera: Camera
-    names: tuple[str, ...]
-    poses: Trajectory | None
-    layout: str
+    @property
+    def camera(self) -> Camera: ...
+
+    @property
+    def names(self) -> tuple[str, ...]: ...
+
+    @property
+    def poses(self) -> Trajectory | None: ...
+
+    @property
+    def layout(self) -> str: ...
 
     def __len__(self) -> int: ...
 
@@ -136,7 +143,7 @@ def track_and_fuse(
             depth_raw,
             min_depth=config.min_depth,
             max_depth=config.max_depth,
-            bilateral_sigma_depth=config.bilateral_sigma_depth if config.bilateral else None,
+            bilateral_sigma_depth=config.bilateral_sigma_depth if config.bilateral else 0.0,
             bilateral_sigma_px=config.bilateral_sigma_px,
         )
         intensity = intensity_of(colour) if colour is not None else None

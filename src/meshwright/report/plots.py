@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import cv2
 import numpy as np
@@ -91,10 +92,10 @@ def line_plot_image(
     y_hi = math.ceil(y_hi / y_step) * y_step
     x_step = nice_step(x_hi - x_lo)
 
-    def px(xv: np.ndarray) -> np.ndarray:
+    def px(xv: Any) -> Any:
         return left + pw * (xv - x_lo) / max(x_hi - x_lo, 1e-12)
 
-    def py(yv: np.ndarray) -> np.ndarray:
+    def py(yv: Any) -> Any:
         return top + ph * (1.0 - (yv - y_lo) / max(y_hi - y_lo, 1e-12))
 
     for tick in ticks(y_lo, y_hi, y_step):
