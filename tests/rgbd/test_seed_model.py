@@ -69,7 +69,7 @@ def test_sampled_share_near_the_thesis(name: str) -> None:
     s = scan(name)
     _, info = seed_model(clouds(s), object_mode=True, poses=s.poses)
     share = info["sampled_points"] / info["raw_points"]
-    # the thesis: 17.7 %, 19.7 %, 20.3 %; here at 7 mm: 20.8 %, 17.2 %, 22.3 %
+    # the thesis: 17.7 %, 19.7 %, 20.3 %; here at 7 mm: 20.8 %, 20.7 %, 22.3 %
     assert 0.15 < share < 0.25, share
     assert info["voxel"] == DEFAULT_VOXEL
     assert info["raw_points"] == sum(int((f.depth > 0).sum()) for f in s.sequence.frames)
