@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from meshwright.cloud.downsample import grid_downsample
+from meshwright.cloud.merge import merge
 from meshwright.core.errors import TooFewPointsError, ValidationError
 from meshwright.core.pointcloud import PointCloud
 from meshwright.evaluate.distances import point_to_mesh_distances
@@ -76,6 +78,21 @@ def test_sampled_share_near_the_thesis(name: str) -> None:
     assert set(info["stages_s"]) == {"stitch", "downsample", "noise", "isolate", "delaunay",
                                      "filter"}  # fmt: skip
     assert info["runtime_s"] >= sum(info["stages_s"].values())
+
+
+def test_3d_grid_thins_the_stitched_cloud() -> None:
+    s = scan("bucket")
+    scans = clouds(s)
+    _, per_scan = seed_model(scans, object_mode=True, poses=s.poses)
+    _, in_3d = seed_model(scans, object_mode=True, poses=s.poses, grid="3d")
+    expected = len(grid_downsample(merge(scans), DEFAULT_VOXEL, axes="xyz")[0])
+    assert in_3d["sampled_points"] == expected
+    assert (per_scan["grid"], in_3d["grid"]) == ("scan", "3d")
+    # without poses the 3D grid is the only one
+    _, no_poses = seed_model(scans, object_mode=True)
+    assert no_poses["grid"] == "3d" and no_poses["sampled_points"] == expected
+    with pytest.raises(ValidationError, match="grid='scan' needs `poses`"):
+        seed_model(scans, grid="scan")
 
 
 def _step_cloud() -> PointCloud:

@@ -127,11 +127,15 @@ def _per_view_mesh(
     poses: list[np.ndarray],
     max_edge: float | None,
     max_angle: float | None,
+    stages: dict[str, float],
 ) -> tuple[Mesh, dict[str, int]]:
-    """Each scan triangulated in its own image plane, filtered against its camera, joined."""
+    """Each scan triangulated in its own image plane, filtered against its camera, joined;
+    adds the seconds spent to ``stages['delaunay']`` and ``stages['filter']``."""
     scan = cloud.attributes["scan"]
     meshes: list[Mesh] = []
     removed: dict[str, int] = {}
+    stages.setdefault("delaunay", 0.0)
+    stages.setdefault("filter", 0.0)
     for i, pose in enumerate(poses):
         idx = np.flatnonzero(scan == i)
         if len(idx) < 3:
@@ -143,6 +147,7 @@ def _per_view_mesh(
             continue
         part, local = part.select(front), local[front]
         uv = local[:, :2] / local[:, 2:3]
+        t0 = time.perf_counter()
         try:
             faces = triangulate_2d(uv)
         except Exception:  # degenerate view (collinear points): no triangles from it
@@ -156,6 +161,8 @@ def _per_view_mesh(
             vertex_attributes={"scan": np.full(len(part), i, np.int64)},
             unit=cloud.unit,
         )
+        t1 = time.perf_counter()
+        stages["delaunay"] += t1 - t0
         kept, gone = combined_mask(
             mesh,
             max_edge=max_edge,
@@ -167,6 +174,7 @@ def _per_view_mesh(
             removed[key] = removed.get(key, 0) + value
         if kept.any():
             meshes.append(keep_faces(mesh, kept))
+        stages["filter"] += time.perf_counter() - t1
     if not meshes:
         raise TooFewPointsError(
             "every triangle of every scan was removed by the normal and edge filters; raise "
@@ -203,6 +211,7 @@ def seed_model(
     outlier_std: float | None = 3.0,
     max_edge: float | None = None,
     triangulation: Triangulation = "stitched",
+    grid: Literal["scan", "3d"] | None = None,
 ) -> tuple[Mesh, dict[str, Any]]:
     """The thesis' object or environment model from posed scans (see the module docstring).
 
@@ -231,6 +240,10 @@ def seed_model(
         max_edge: longest triangle edge kept, metres; default 5 x ``voxel``.
         triangulation: ``"stitched"`` (the thesis: one 2.5D Delaunay of the merged cloud on its
             best-fit base plane) or ``"per_view"`` (each scan in its own image, then joined).
+        grid: ``"scan"``: each scan gridded in its Kinect frame (the thesis; needs ``poses``);
+            ``"3d"``: one 3D grid of the stitched cloud, which also thins where scans overlap
+            (the choice for many overlapping frames); default ``"scan"`` with poses, else
+            ``"3d"``.
 
     Returns:
         (mesh with vertex colours and a ``scan`` vertex attribute, info): ``raw_points``,
@@ -261,12 +274,23 @@ def seed_model(
             f"`triangulation` must be 'stitched' or 'per_view', got {triangulation!r}"
         )
     pose_list = _check_poses(poses, len(scans))
+    if grid is None:
+        grid = "3d" if pose_list is None else "scan"
+    if grid not in ("scan", "3d"):
+        raise ValidationError(f"`grid` must be 'scan' or '3d', got {grid!r}")
+    if grid == "scan" and pose_list is None:
+        raise ValidationError("grid='scan' needs `poses` (one camera pose per scan)")
     if triangulation == "per_view" and pose_list is None:
         raise ValidationError("triangulation='per_view' needs `poses` (one camera pose per scan)")
     edge = DEFAULT_MAX_EDGE_VOXELS * v if max_edge is None else check_positive(max_edge, "max_edge")
     stages: dict[str, float] = {}
     notes: list[str] = []
-    info: dict[str, Any] = {"scans": len(scans), "voxel": v, "triangulation": triangulation}
+    info: dict[str, Any] = {
+        "scans": len(scans),
+        "voxel": v,
+        "grid": grid,
+        "triangulation": triangulation,
+    }
 
     def lap(stage: str, t0: float) -> float:
         now = time.perf_counter()
@@ -281,7 +305,7 @@ def seed_model(
     stitched = merge(scans, source_attribute="scan")
     t0 = lap("stitch", t0)
 
-    cloud = _downsample(stitched, v, pose_list)
+    cloud = _downsample(stitched, v, pose_list if grid == "scan" else None)
     info["sampled_points"] = len(cloud)
     t0 = lap("downsample", t0)
 
@@ -345,10 +369,8 @@ def seed_model(
         t0 = lap("filter", t0)
     else:
         assert pose_list is not None
-        mesh, removed = _per_view_mesh(cloud, pose_list, edge, max_normal_angle_deg)
+        mesh, removed = _per_view_mesh(cloud, pose_list, edge, max_normal_angle_deg, stages)
         info.update(removed)
-        t0 = lap("delaunay", t0)
-        stages["filter"] = 0.0
     info["mesh_points"] = mesh.n_vertices
     info["triangles"] = mesh.n_faces
     info["stages_s"] = stages
