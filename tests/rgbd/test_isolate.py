@@ -78,6 +78,11 @@ def test_empty_cloud() -> None:
         isolate_object(PointCloud(np.zeros((0, 3))))
 
 
+def test_two_points() -> None:
+    with pytest.raises(TooFewPointsError, match="only 2 point\\(s\\) to isolate the object"):
+        isolate_object(PointCloud(np.eye(3)[:2]))
+
+
 def test_only_a_floor() -> None:
     rng = np.random.default_rng(3)
     floor = np.column_stack([rng.uniform(-1, 1, (3000, 2)), rng.normal(0, 0.001, 3000)])

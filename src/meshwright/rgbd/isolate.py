@@ -83,6 +83,11 @@ def isolate_object(
     if cluster_distance is not None:
         check_positive(cluster_distance, "cluster_distance")
     n = len(cloud)
+    if n < 3:
+        raise TooFewPointsError(
+            f"only {n} point(s) to isolate the object from: finding the floor plane needs at "
+            "least 3"
+        )
     fit = ransac_plane(cloud, dist, seed=seed, refine="inliers")
     plane = fit.fit
     assert isinstance(plane, PlaneFit)

@@ -43,7 +43,7 @@ from meshwright.cloud.downsample import grid_downsample
 from meshwright.cloud.merge import merge
 from meshwright.cloud.outliers import remove_statistical
 from meshwright.core.checks import check_array, check_positive
-from meshwright.core.errors import TooFewPointsError, ValidationError
+from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
 from meshwright.rgbd.isolate import isolate_object
@@ -150,7 +150,7 @@ def _per_view_mesh(
         t0 = time.perf_counter()
         try:
             faces = triangulate_2d(uv)
-        except Exception:  # degenerate view (collinear points): no triangles from it
+        except DegenerateGeometryError:  # collinear or identical points: no triangle
             continue
         # image triangles are CCW in (x right, y down): their normals point away from the
         # camera; flip them to face it
