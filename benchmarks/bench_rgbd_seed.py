@@ -7,7 +7,8 @@ Input: :mod:`meshwright.synth.seed_objects`: a chair (1 scan), a bucket (3 scans
 480 Kinect v1 frames with depth noise, true poses (the thesis placed its scans by hand; the
 RGB-D pipeline tracks them). Rendering and back-projection are not timed.
 
-Timed: :func:`meshwright.rgbd.seed_model.seed_model` from the posed clouds to the coloured
+Timed: :func:`meshwright.rgbd.seed_model.seed_model` from the posed clouds (the frames'
+back-projection is printed beside it) to the coloured
 mesh (stitch, grid down-sampling, depth threshold and statistical outliers, isolation in object
 mode, 2.5D Delaunay, triangles removed by normal and long edge), best of 2, on this machine's
 2 cores, against the thesis' MATLAB runtimes. Objects at the default 7 mm grid (the thesis kept
@@ -58,10 +59,15 @@ def _seen_surface(s: Any) -> np.ndarray:
 
 def run(name: str, triangulation: str) -> dict[str, Any]:
     from meshwright.evaluate.distances import point_to_mesh_distances
+    from meshwright.rgbd.clouds import frame_to_pointcloud
     from meshwright.rgbd.seed_model import DEFAULT_VOXEL, seed_model
     from meshwright.surface.deviation import sample_surface_points
 
     s, clouds = _scan_clouds(name)
+    t0 = time.perf_counter()
+    for i, f in enumerate(s.sequence.frames):
+        frame_to_pointcloud(f, frame_index=i)
+    backproject = time.perf_counter() - t0
     obj = s.row.kind == "object"
     voxel = DEFAULT_VOXEL if obj else ROOM_VOXEL
     best, mesh, info = np.inf, None, {}
@@ -81,6 +87,7 @@ def run(name: str, triangulation: str) -> dict[str, Any]:
         "voxel": voxel,
         "info": info,
         "time": best,
+        "backproject": backproject,
         "median": float(np.median(d)),
         "p95": float(np.percentile(d, 95)),
         "coverage": cover,
@@ -125,6 +132,7 @@ def main() -> None:
     print("\nstages (s), best run:")
     for r in results:
         stages = ", ".join(f"{k} {v:.3f}" for k, v in r["info"]["stages_s"].items())
+        stages += f" (frames to clouds, not in the runtime: {r['backproject']:.3f})"
         print(
             f"  {r['name']:7s} {r['triangulation']:9s} voxel {1000 * r['voxel']:.0f} mm: {stages}"
         )
