@@ -28,8 +28,11 @@ OFF_STATS = OFF_HG + N_H
 N_STATS = 6
 N_ACC = OFF_STATS + N_STATS
 
+#: fast-math without "no NaNs": the kernels test NaN (missing vertices, normals, intensities)
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
-@njit(cache=True, fastmath=True, parallel=True)
+
+@njit(cache=True, fastmath=_FAST, parallel=True)
 def vertex_map(
     depth: np.ndarray, fx: float, fy: float, cx: float, cy: float, zmin: float, zmax: float
 ) -> np.ndarray:  # pragma: no cover - numba
@@ -164,7 +167,7 @@ def downsample(
     return vo, io
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, fastmath=_FAST, inline="always")
 def _bilinear(img: np.ndarray, x: float, y: float) -> float:  # pragma: no cover - numba
     x0 = math.floor(x)
     y0 = math.floor(y)
@@ -175,7 +178,7 @@ def _bilinear(img: np.ndarray, x: float, y: float) -> float:  # pragma: no cover
     )
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, fastmath=_FAST, inline="always")
 def _accumulate(acc: np.ndarray, off: int, J: np.ndarray, wgt: float) -> None:  # pragma: no cover
     k = off
     for a in range(6):
@@ -185,7 +188,7 @@ def _accumulate(acc: np.ndarray, off: int, J: np.ndarray, wgt: float) -> None:  
             k += 1
 
 
-@njit(cache=True, fastmath=True, parallel=True)
+@njit(cache=True, fastmath=_FAST, parallel=True)
 def reduce_hybrid(
     src_v: np.ndarray,
     src_n: np.ndarray,

@@ -152,7 +152,7 @@ def frame_maps(
     *,
     min_depth: float = 0.1,
     max_depth: float = 10.0,
-    bilateral: tuple[float, float] | None = (0.03, 4.0),
+    bilateral: tuple[float, float] | None = None,
 ) -> FrameMaps:
     """Vertex, normal and intensity maps of one frame (the target of frame-to-frame tracking).
 
@@ -433,6 +433,8 @@ def track(
             **stats,
         )
     H = _k.unpack_symmetric(acc[: _k.N_H])
+    if not (np.all(np.isfinite(H)) and np.all(np.isfinite(T))):
+        return _fail(T0.copy(), "the solution diverged (non-finite pose)", total_iters, **stats)
     ev = np.linalg.eigvalsh(H)
     cond = float(ev[-1] / ev[0]) if ev[0] > 0 else float("inf")
     stats["condition"] = cond
@@ -461,7 +463,7 @@ def track(
     elif move > max_translation or turn > max_rotation_deg:
         reason = (
             f"implausible motion: {move * 100:.1f} cm and {turn:.1f} deg from the initial guess "
-            f"(limits {max_translation * 100:.0f} cm, {max_rotation_deg:.0f} deg)"
+            f"(limits {max_translation * 100:.3g} cm, {max_rotation_deg:.3g} deg)"
         )
     return TrackResult(
         transform=T,
