@@ -1,0 +1,388 @@
+"""Numba kernels of the sparse TSDF volume (:mod:`meshwright.rgbd.tsdf`): block allocation,
+integration, voxel lookups and trilinear sampling.
+
+Storage: blocks of ``B^3`` voxels in pools (``tsdf`` and ``weight`` ``(cap, B^3) float32``,
+``color`` ``(cap, B^3, 3) float32``); a dense grid of block indices (``int32``, -1 = no block)
+whose cell ``(i, j, k)`` is the block at block coordinate ``origin + (i, j, k)``. Voxel
+``(x, y, z)`` (global integer indices) sits at the world point ``(x, y, z) * voxel``; inside its
+block it is entry ``lx + B * (ly + B * lz)``. Written by hand: no library offers a sparse,
+coloured TSDF on the CPU that is faster than Open3D's (which these kernels replace).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, fastmath=True)
+def frame_points(
+    depth: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    stride: int,
+    max_depth: float,
+    trunc: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """World points of every ``stride``-th valid pixel and the radius of their band.
+
+    The radius covers the truncation band along the pixel's ray (``trunc`` in depth is
+    ``trunc * |ray|`` in space) plus the footprint of the skipped pixels.
+    Returns ``(n, 3) float64`` points and ``(n,) float64`` radii.
+    """
+    h, w = depth.shape
+    hs = (h + stride - 1) // stride
+    ws = (w + stride - 1) // stride
+    pts = np.empty((hs * ws, 3))
+    rad = np.empty(hs * ws)
+    ok = np.zeros(hs * ws, dtype=np.bool_)
+    for r in range(hs):
+        v = r * stride
+        y = (v - cy) / fy
+        for c in range(ws):
+            u = c * stride
+            d = depth[v, u]
+            k = r * ws + c
+            if not (d > 0.0 and d <= max_depth):
+                continue
+            x = (u - cx) / fx
+            norm = np.sqrt(x * x + y * y + 1.0)
+            pc0, pc1, pc2 = x * d, y * d, d
+            for a in range(3):
+                pts[k, a] = R[a, 0] * pc0 + R[a, 1] * pc1 + R[a, 2] * pc2 + t[a]
+            rad[k] = trunc * norm + 0.75 * stride * d / min(fx, fy)
+            ok[k] = True
+    idx = np.nonzero(ok)[0]
+    return pts[idx], rad[idx]
+
+
+@njit(cache=True)
+def touched_cells(
+    pts: np.ndarray,
+    rad: np.ndarray,
+    block_size: float,
+    origin: np.ndarray,
+    shape: np.ndarray,
+    stamp: np.ndarray,
+    frame: int,
+) -> np.ndarray:
+    """Flat grid cells of the blocks overlapping the cube ``p ± r`` of each point, each once.
+
+    ``stamp`` (the grid's shape, int32) marks the cells already listed for ``frame``.
+    """
+    n = pts.shape[0]
+    out = np.empty(max(64, 4 * n), dtype=np.int64)
+    m = 0
+    sy = shape[2]
+    sx = shape[1] * shape[2]
+    flat = stamp.ravel()
+    for i in range(n):
+        r = rad[i]
+        lo0 = int(np.floor((pts[i, 0] - r) / block_size)) - origin[0]
+        hi0 = int(np.floor((pts[i, 0] + r) / block_size)) - origin[0]
+        lo1 = int(np.floor((pts[i, 1] - r) / block_size)) - origin[1]
+        hi1 = int(np.floor((pts[i, 1] + r) / block_size)) - origin[1]
+        lo2 = int(np.floor((pts[i, 2] - r) / block_size)) - origin[2]
+        hi2 = int(np.floor((pts[i, 2] + r) / block_size)) - origin[2]
+        for a in range(lo0, hi0 + 1):
+            for b in range(lo1, hi1 + 1):
+                for c in range(lo2, hi2 + 1):
+                    cell = a * sx + b * sy + c
+                    if flat[cell] != frame:
+                        flat[cell] = frame
+                        if m == out.shape[0]:
+                            grown = np.empty(2 * m, dtype=np.int64)
+                            grown[:m] = out
+                            out = grown
+                        out[m] = cell
+                        m += 1
+    return out[:m]
+
+
+@njit(cache=True, fastmath=True, parallel=True)
+def integrate_blocks(
+    active: np.ndarray,
+    coords: np.ndarray,
+    tsdf: np.ndarray,
+    weight: np.ndarray,
+    color: np.ndarray,
+    minval: np.ndarray,
+    depth: np.ndarray,
+    image: np.ndarray,
+    use_color: bool,
+    R: np.ndarray,
+    t: np.ndarray,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    voxel: float,
+    B: int,
+    trunc: float,
+    max_depth: float,
+) -> int:
+    """Fuse one depth frame into the blocks ``active`` (pool indices); returns voxels updated.
+
+    ``R, t``: world to camera. Per voxel: project its centre to the nearest pixel, ``sdf =
+    depth - z`` (along the optical axis), skip ``sdf < -trunc``, fuse ``min(1, sdf / trunc)``
+    by a running average with unit weight (colour likewise). ``minval[p]`` keeps the least
+    tsdf ever written into block ``p`` (a lower bound of its current values: a block whose
+    bound is > 0 holds no surface, and the raycast skips it).
+    """
+    h, w = depth.shape
+    n = active.shape[0]
+    counts = np.zeros(n, dtype=np.int64)
+    inv_trunc = 1.0 / trunc
+    for bi in prange(n):
+        p = active[bi]
+        bx = coords[p, 0] * B * voxel
+        by = coords[p, 1] * B * voxel
+        bz = coords[p, 2] * B * voxel
+        c0 = R[0, 0] * bx + R[0, 1] * by + R[0, 2] * bz + t[0]
+        c1 = R[1, 0] * bx + R[1, 1] * by + R[1, 2] * bz + t[1]
+        c2 = R[2, 0] * bx + R[2, 1] * by + R[2, 2] * bz + t[2]
+        cnt = 0
+        lowest = 2.0
+        for lz in range(B):
+            for ly in range(B):
+                q0 = c0 + (R[0, 1] * ly + R[0, 2] * lz) * voxel
+                q1 = c1 + (R[1, 1] * ly + R[1, 2] * lz) * voxel
+                q2 = c2 + (R[2, 1] * ly + R[2, 2] * lz) * voxel
+                base = B * (ly + B * lz)
+                for lx in range(B):
+                    z = q2 + R[2, 0] * lx * voxel
+                    if z <= 0.0:
+                        continue
+                    iz = 1.0 / z
+                    uf = fx * (q0 + R[0, 0] * lx * voxel) * iz + cx + 0.5
+                    vf = fy * (q1 + R[1, 0] * lx * voxel) * iz + cy + 0.5
+                    if uf < 0.0 or vf < 0.0 or uf >= w or vf >= h:
+                        continue
+                    u = int(uf)
+                    v = int(vf)
+                    d = depth[v, u]
+                    if d <= 0.0 or d > max_depth:
+                        continue
+                    sdf = d - z
+                    if sdf < -trunc:
+                        continue
+                    val = sdf * inv_trunc
+                    if val > 1.0:
+                        val = 1.0
+                    k = base + lx
+                    w0 = weight[p, k]
+                    w1 = w0 + 1.0
+                    iw = 1.0 / w1
+                    fused = (tsdf[p, k] * w0 + val) * iw
+                    tsdf[p, k] = fused
+                    if fused < lowest:
+                        lowest = fused
+                    weight[p, k] = w1
+                    if use_color:
+                        for ch in range(3):
+                            color[p, k, ch] = (color[p, k, ch] * w0 + image[v, u, ch]) * iw
+                    cnt += 1
+        counts[bi] = cnt
+        if lowest < minval[p]:
+            minval[p] = lowest
+    return int(counts.sum())
+
+
+@njit(cache=True, inline="always")
+def voxel_slot(
+    grid: np.ndarray, origin: np.ndarray, S: int, x: int, y: int, z: int
+) -> tuple[int, int]:
+    """(pool index, entry) of global voxel ``(x, y, z)`` in blocks of ``2^S`` voxels a side;
+    pool index -1 where no block. Shifts, no divisions: this is the innermost lookup."""
+    lx = x - (origin[0] << S)
+    ly = y - (origin[1] << S)
+    lz = z - (origin[2] << S)
+    bx = lx >> S
+    by = ly >> S
+    bz = lz >> S
+    if bx < 0 or by < 0 or bz < 0:
+        return -1, 0
+    if bx >= grid.shape[0] or by >= grid.shape[1] or bz >= grid.shape[2]:
+        return -1, 0
+    p = grid[bx, by, bz]
+    if p < 0:
+        return -1, 0
+    m = (1 << S) - 1
+    return p, (lx & m) | ((ly & m) << S) | ((lz & m) << (2 * S))
+
+
+@njit(cache=True, inline="always")
+def _observed(
+    grid: np.ndarray, origin: np.ndarray, S: int, tsdf: np.ndarray, weight: np.ndarray,
+    x: int, y: int, z: int,
+) -> tuple[bool, float]:  # fmt: skip
+    p, k = voxel_slot(grid, origin, S, x, y, z)
+    if p < 0:
+        return False, 0.0
+    if weight[p, k] <= 0.0:
+        return False, 0.0
+    return True, tsdf[p, k]
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def trilinear(
+    grid: np.ndarray,
+    origin: np.ndarray,
+    S: int,
+    tsdf: np.ndarray,
+    weight: np.ndarray,
+    gx: float,
+    gy: float,
+    gz: float,
+    out_grad: np.ndarray,
+) -> tuple[bool, float]:
+    """TSDF at the point ``(gx, gy, gz)`` (voxel units) by trilinear interpolation.
+
+    Writes the gradient of the interpolant (per voxel unit) to ``out_grad``. Returns
+    ``(False, 0)`` when one of the 8 voxels is missing or unobserved (weight 0).
+    """
+    x0 = int(np.floor(gx))
+    y0 = int(np.floor(gy))
+    z0 = int(np.floor(gz))
+    fx = gx - x0
+    fy = gy - y0
+    fz = gz - z0
+    ok0, v0 = _observed(grid, origin, S, tsdf, weight, x0, y0, z0)
+    ok1, v1 = _observed(grid, origin, S, tsdf, weight, x0 + 1, y0, z0)
+    ok2, v2 = _observed(grid, origin, S, tsdf, weight, x0, y0 + 1, z0)
+    ok3, v3 = _observed(grid, origin, S, tsdf, weight, x0 + 1, y0 + 1, z0)
+    ok4, v4 = _observed(grid, origin, S, tsdf, weight, x0, y0, z0 + 1)
+    ok5, v5 = _observed(grid, origin, S, tsdf, weight, x0 + 1, y0, z0 + 1)
+    ok6, v6 = _observed(grid, origin, S, tsdf, weight, x0, y0 + 1, z0 + 1)
+    ok7, v7 = _observed(grid, origin, S, tsdf, weight, x0 + 1, y0 + 1, z0 + 1)
+    if not (ok0 and ok1 and ok2 and ok3 and ok4 and ok5 and ok6 and ok7):
+        return False, 0.0
+    # interpolate along x, then y, then z
+    a00 = v0 + (v1 - v0) * fx
+    a10 = v2 + (v3 - v2) * fx
+    a01 = v4 + (v5 - v4) * fx
+    a11 = v6 + (v7 - v6) * fx
+    b0 = a00 + (a10 - a00) * fy
+    b1 = a01 + (a11 - a01) * fy
+    value = b0 + (b1 - b0) * fz
+    dx00 = v1 - v0
+    dx10 = v3 - v2
+    dx01 = v5 - v4
+    dx11 = v7 - v6
+    dxb0 = dx00 + (dx10 - dx00) * fy
+    dxb1 = dx01 + (dx11 - dx01) * fy
+    out_grad[0] = dxb0 + (dxb1 - dxb0) * fz
+    out_grad[1] = (a10 - a00) + ((a11 - a01) - (a10 - a00)) * fz
+    out_grad[2] = b1 - b0
+    return True, value
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def trilinear_color(
+    grid: np.ndarray,
+    origin: np.ndarray,
+    S: int,
+    weight: np.ndarray,
+    color: np.ndarray,
+    gx: float,
+    gy: float,
+    gz: float,
+    out: np.ndarray,
+) -> None:
+    """Colour at ``(gx, gy, gz)`` (voxel units), trilinear over the observed voxels."""
+    x0 = int(np.floor(gx))
+    y0 = int(np.floor(gy))
+    z0 = int(np.floor(gz))
+    fx = gx - x0
+    fy = gy - y0
+    fz = gz - z0
+    out[:] = 0.0
+    total = 0.0
+    for c in range(8):
+        p, k = voxel_slot(grid, origin, S, x0 + (c & 1), y0 + ((c >> 1) & 1), z0 + (c >> 2))
+        if p < 0 or weight[p, k] <= 0.0:
+            continue
+        wx = fx if c & 1 else 1.0 - fx
+        wy = fy if (c >> 1) & 1 else 1.0 - fy
+        wz = fz if c >> 2 else 1.0 - fz
+        wc = wx * wy * wz
+        total += wc
+        for ch in range(3):
+            out[ch] += wc * color[p, k, ch]
+    if total > 0.0:
+        for ch in range(3):
+            out[ch] /= total
+
+
+@njit(cache=True, fastmath=True, parallel=True)
+def sample_points(
+    grid: np.ndarray,
+    origin: np.ndarray,
+    S: int,
+    tsdf: np.ndarray,
+    weight: np.ndarray,
+    color: np.ndarray,
+    use_color: bool,
+    pts: np.ndarray,
+    voxel: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit normals (tsdf gradient, pointing to free space), colours and validity at points."""
+    n = pts.shape[0]
+    normals = np.full((n, 3), np.nan)
+    colors = np.zeros((n, 3), dtype=np.uint8)
+    ok = np.zeros(n, dtype=np.bool_)
+    for i in prange(n):
+        grad = np.empty(3)
+        col = np.empty(3)
+        gx, gy, gz = pts[i, 0] / voxel, pts[i, 1] / voxel, pts[i, 2] / voxel
+        good, _ = trilinear(grid, origin, S, tsdf, weight, gx, gy, gz, grad)
+        if good:
+            g = np.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
+            if g > 0.0:
+                for a in range(3):
+                    normals[i, a] = grad[a] / g
+                ok[i] = True
+        if use_color:
+            trilinear_color(grid, origin, S, weight, color, gx, gy, gz, col)
+            for ch in range(3):
+                colors[i, ch] = np.uint8(min(255.0, max(0.0, col[ch] + 0.5)))
+    return normals, colors, ok
+
+
+@njit(cache=True)
+def gather_chunk(
+    grid: np.ndarray,
+    origin: np.ndarray,
+    S: int,
+    tsdf: np.ndarray,
+    weight: np.ndarray,
+    start: np.ndarray,
+    size: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Dense ``(size, size, size)`` tsdf (missing/unobserved = 1) and a cell mask from voxel
+    ``start`` on; the mask is True at ``[i+1, j+1, k+1]`` for the cell with corner ``(i, j, k)``
+    whose 8 voxels are all observed (scikit-image's marching cubes tests the far corner)."""
+    vol = np.ones((size, size, size), dtype=np.float32)
+    seen = np.zeros((size, size, size), dtype=np.bool_)
+    for i in range(size):
+        for j in range(size):
+            for k in range(size):
+                p, e = voxel_slot(grid, origin, S, start[0] + i, start[1] + j, start[2] + k)
+                if p >= 0 and weight[p, e] > 0.0:
+                    vol[i, j, k] = tsdf[p, e]
+                    seen[i, j, k] = True
+    mask = np.zeros((size, size, size), dtype=np.bool_)
+    for i in range(1, size):
+        for j in range(1, size):
+            for k in range(1, size):
+                good = True
+                for c in range(8):
+                    if not seen[i - (c & 1), j - ((c >> 1) & 1), k - (c >> 2)]:
+                        good = False
+                        break
+                mask[i, j, k] = good
+    return vol, mask
