@@ -85,7 +85,13 @@ class RGBDConfig(BaseModel):
         "tracked.",
     )
     seed_stride: int = Field(
-        2, ge=1, le=16, description="Seed method: every N-th pixel of each frame."
+        4, ge=1, le=16, description="Seed method: every N-th pixel of each frame."
+    )
+    seed_triangulation: Literal["stitched", "per_view"] = Field(
+        "stitched",
+        description="Seed method: 'stitched' (one 2.5D Delaunay of the merged cloud on its "
+        "base plane, the thesis) or 'per_view' (each frame in its own image, then joined; "
+        "keeps the sides of objects seen from around).",
     )
     seed_normal_angle: float = Field(
         80.0,
@@ -164,6 +170,17 @@ def _loop_closure(
     return corrected, {"run": True, **found}
 
 
+def _initial_pose(reference: Trajectory | None, first: int) -> np.ndarray | None:
+    """The reference's pose of the first frame (the tracked trajectory starts there, so the
+    model lies in the reference's frame), or None."""
+    if reference is None:
+        return None
+    ids = np.asarray(reference.frame_ids).tolist()
+    if first not in ids:
+        return None
+    return reference.as_matrices()[ids.index(first)]
+
+
 def _largest_move(a: dict[int, np.ndarray], b: dict[int, np.ndarray]) -> float:
     moves = [float(np.linalg.norm(a[k][:3, 3] - b[k][:3, 3])) for k in a if k in b]
     return max(moves, default=0.0)
@@ -210,10 +227,15 @@ def _model(
             mesh, seed_info = seed_model(
                 clouds,
                 voxel=config.voxel,
+                noise_threshold=config.max_depth,
                 max_normal_angle_deg=config.seed_normal_angle,
                 object_mode=config.mode == "object",
+                poses=[poses[i] for i in sorted(poses)],
+                box=None if config.box is None else (config.box[:3], config.box[3:]),
+                triangulation=config.seed_triangulation,
+                grid="3d",
             )
-        info_.update(seed_info)
+        info_.update(_without_arrays(seed_info))
         from meshwright.core.pointcloud import PointCloud
 
         cloud = PointCloud(mesh.vertices, mesh.vertex_colors, unit="m")
@@ -221,6 +243,19 @@ def _model(
         mesh, cloud, iso = _isolate(mesh, cloud, config)
         info_["isolation"] = iso
     return mesh, cloud, info_
+
+
+def _without_arrays(d: dict[str, Any]) -> dict[str, Any]:
+    """``d`` without its array values (indices, masks), recursively: what metrics.json keeps."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out[k] = _without_arrays(v)
+        elif isinstance(v, np.ndarray) and v.size > 16:
+            continue
+        else:
+            out[k] = v.tolist() if isinstance(v, np.ndarray) else v
+    return out
 
 
 def _frame_clouds(
@@ -257,7 +292,7 @@ def _isolate(mesh: Mesh, cloud: Any, config: RGBDConfig) -> tuple[Mesh, Any, dic
 
     with status("isolating the object"):
         obj, iso = isolate_object(cloud, box=config.box)
-        near = cKDTree(obj.points).query(mesh.vertices, distance_upper_bound=2 * config.voxel)[0]
+        near = cKDTree(obj.points).query(mesh.vertices, distance_upper_bound=config.voxel)[0]
         keep_v = np.isfinite(near)
         keep_f = keep_v[mesh.faces].all(axis=1)
         if not keep_f.any():
@@ -267,7 +302,7 @@ def _isolate(mesh: Mesh, cloud: Any, config: RGBDConfig) -> tuple[Mesh, Any, dic
         from meshwright.surface.repair import remove_unreferenced_vertices
 
         mesh = remove_unreferenced_vertices(mesh.replace(faces=mesh.faces[keep_f]))[0]
-    return mesh, obj, {k: v for k, v in iso.items() if not isinstance(v, np.ndarray)}
+    return mesh, obj, _without_arrays(iso)
 
 
 def run_rgbd(
@@ -319,7 +354,8 @@ def run_rgbd(
             f"cx={cam.K[0, 2]:g}, cy={cam.K[1, 2]:g}",
         )
         t_start = time.perf_counter()
-        fusion = track_and_fuse(source, config, indices=indices, poses=given)
+        start = _initial_pose(reference, indices[0]) if given is None else None
+        fusion = track_and_fuse(source, config, indices=indices, poses=given, initial_pose=start)
         t_loop = time.perf_counter() - t_start
         placed = {r.index: r.pose for r in fusion.placed() if r.pose is not None}
         if not placed:

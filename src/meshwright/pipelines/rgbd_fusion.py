@@ -109,6 +109,7 @@ def track_and_fuse(
     indices: list[int] | None = None,
     poses: dict[int, np.ndarray] | None = None,
     what: str = "tracking and fusing frames",
+    initial_pose: np.ndarray | None = None,
 ) -> FusionRun:
     """Run the loop over ``indices`` (default all frames).
 
@@ -119,6 +120,8 @@ def track_and_fuse(
         poses: camera-to-world poses to fuse at instead of tracking (given poses, or the poses
             after loop closure); frames without one are skipped.
         what: the progress bar's text.
+        initial_pose: (4, 4) camera-to-world pose of the first tracked frame (default the
+            identity: the world is the first camera's frame).
     """
     from meshwright.rgbd.odometry import frame_maps
     from meshwright.rgbd.odometry import track as track_frame
@@ -163,7 +166,7 @@ def track_and_fuse(
             pose = poses[i]
             rec.how = "given"
         elif prev_pose is None:
-            pose = np.eye(4)
+            pose = np.eye(4) if initial_pose is None else np.asarray(initial_pose, dtype=float)
             rec.how = "first"
         else:
             model = volume.raycast(
