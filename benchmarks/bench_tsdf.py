@@ -54,6 +54,7 @@ def run_meshwright(n: int, voxel: float, out: Path) -> dict[str, Any]:
     warm = TSDFVolume(voxel, trunc=TRUNC_VOXELS * voxel, max_depth=MAX_DEPTH)
     warm.integrate(depths[0].astype(np.float32) * np.float32(1e-3), K, poses[0], colors[0])
     warm.raycast(K, poses[0], 640, 480)
+    warm.extract_mesh()
     vol = TSDFVolume(voxel, trunc=TRUNC_VOXELS * voxel, max_depth=MAX_DEPTH)
     t0 = time.perf_counter()
     for d, c, p in zip(depths, colors, poses, strict=True):

@@ -16,7 +16,7 @@ from numba import njit, prange
 
 
 @njit(cache=True, fastmath=True)
-def frame_points(
+def band_segments(
     depth: np.ndarray,
     R: np.ndarray,
     t: np.ndarray,
@@ -27,79 +27,83 @@ def frame_points(
     stride: int,
     max_depth: float,
     trunc: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """World points of every ``stride``-th valid pixel and the radius of their band.
-
-    The radius covers the truncation band along the pixel's ray (``trunc`` in depth is
-    ``trunc * |ray|`` in space) plus the footprint of the skipped pixels.
-    Returns ``(n, 3) float64`` points and ``(n,) float64`` radii.
-    """
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """World end points of the truncation band ``[d - trunc, d + trunc]`` (in depth) along the
+    ray of every ``stride``-th valid pixel: ``(n, 3)`` near ends, ``(n, 3)`` far ends and the
+    ``(3,)`` lower and upper corners of their bounding box."""
     h, w = depth.shape
     hs = (h + stride - 1) // stride
     ws = (w + stride - 1) // stride
-    pts = np.empty((hs * ws, 3))
-    rad = np.empty(hs * ws)
-    ok = np.zeros(hs * ws, dtype=np.bool_)
+    near = np.empty((hs * ws, 3))
+    far = np.empty((hs * ws, 3))
+    lo = np.full(3, 1e30)
+    hi = np.full(3, -1e30)
+    m = 0
     for r in range(hs):
         v = r * stride
         y = (v - cy) / fy
         for c in range(ws):
             u = c * stride
             d = depth[v, u]
-            k = r * ws + c
             if not (d > 0.0 and d <= max_depth):
                 continue
             x = (u - cx) / fx
-            norm = np.sqrt(x * x + y * y + 1.0)
-            pc0, pc1, pc2 = x * d, y * d, d
+            z0 = max(d - trunc, 1e-3)
+            z1 = d + trunc
             for a in range(3):
-                pts[k, a] = R[a, 0] * pc0 + R[a, 1] * pc1 + R[a, 2] * pc2 + t[a]
-            rad[k] = trunc * norm + 0.75 * stride * d / min(fx, fy)
-            ok[k] = True
-    idx = np.nonzero(ok)[0]
-    return pts[idx], rad[idx]
+                ray = R[a, 0] * x + R[a, 1] * y + R[a, 2]
+                p0 = ray * z0 + t[a]
+                p1 = ray * z1 + t[a]
+                near[m, a] = p0
+                far[m, a] = p1
+                lo[a] = min(lo[a], min(p0, p1))
+                hi[a] = max(hi[a], max(p0, p1))
+            m += 1
+    return near[:m], far[:m], lo, hi
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def touched_cells(
-    pts: np.ndarray,
-    rad: np.ndarray,
+    near: np.ndarray,
+    far: np.ndarray,
     block_size: float,
     origin: np.ndarray,
     shape: np.ndarray,
     stamp: np.ndarray,
     frame: int,
 ) -> np.ndarray:
-    """Flat grid cells of the blocks overlapping the cube ``p ± r`` of each point, each once.
+    """Flat grid cells of the blocks the segments ``near -> far`` pass, each listed once.
 
-    ``stamp`` (the grid's shape, int32) marks the cells already listed for ``frame``.
+    Each segment is sampled every half block (and at both ends); ``stamp`` (the grid's shape,
+    int32) marks the cells already listed for ``frame``.
     """
-    n = pts.shape[0]
-    out = np.empty(max(64, 4 * n), dtype=np.int64)
+    n = near.shape[0]
+    out = np.empty(max(64, 2 * n), dtype=np.int64)
     m = 0
     sy = shape[2]
     sx = shape[1] * shape[2]
     flat = stamp.ravel()
+    inv = 1.0 / block_size
     for i in range(n):
-        r = rad[i]
-        lo0 = int(np.floor((pts[i, 0] - r) / block_size)) - origin[0]
-        hi0 = int(np.floor((pts[i, 0] + r) / block_size)) - origin[0]
-        lo1 = int(np.floor((pts[i, 1] - r) / block_size)) - origin[1]
-        hi1 = int(np.floor((pts[i, 1] + r) / block_size)) - origin[1]
-        lo2 = int(np.floor((pts[i, 2] - r) / block_size)) - origin[2]
-        hi2 = int(np.floor((pts[i, 2] + r) / block_size)) - origin[2]
-        for a in range(lo0, hi0 + 1):
-            for b in range(lo1, hi1 + 1):
-                for c in range(lo2, hi2 + 1):
-                    cell = a * sx + b * sy + c
-                    if flat[cell] != frame:
-                        flat[cell] = frame
-                        if m == out.shape[0]:
-                            grown = np.empty(2 * m, dtype=np.int64)
-                            grown[:m] = out
-                            out = grown
-                        out[m] = cell
-                        m += 1
+        dx = far[i, 0] - near[i, 0]
+        dy = far[i, 1] - near[i, 1]
+        dz = far[i, 2] - near[i, 2]
+        length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        steps = int(length * inv * 2.0) + 1
+        for s in range(steps + 1):
+            f = s / steps
+            a = int(np.floor((near[i, 0] + f * dx) * inv)) - origin[0]
+            b = int(np.floor((near[i, 1] + f * dy) * inv)) - origin[1]
+            c = int(np.floor((near[i, 2] + f * dz) * inv)) - origin[2]
+            cell = a * sx + b * sy + c
+            if flat[cell] != frame:
+                flat[cell] = frame
+                if m == out.shape[0]:
+                    grown = np.empty(2 * m, dtype=np.int64)
+                    grown[:m] = out
+                    out = grown
+                out[m] = cell
+                m += 1
     return out[:m]
 
 

@@ -2,8 +2,8 @@
 
 KinectFusion (Newcombe et al. 2011) with voxel hashing's sparse storage (Niessner et al.
 2013): the volume is a set of blocks of ``block^3`` voxels, allocated where a frame's
-truncation band passes (around each back-projected pixel, a cube of half-width ``trunc``
-times the ray's length per unit depth), indexed by a dense, growable grid of block indices.
+truncation band passes (the blocks that the ray segment ``depth ± trunc`` of every second
+pixel crosses, as Open3D does), indexed by a dense, growable grid of block indices.
 Integration (numba, parallel over the blocks of the frame's band) projects each voxel centre
 to its nearest pixel and fuses ``sdf = depth - z`` (along the optical axis, metres) truncated
 to ``min(1, sdf / trunc)`` (voxels with ``sdf < -trunc``, depth 0 and depths beyond
@@ -33,7 +33,7 @@ from meshwright.rgbd.raycast import RaycastMaps, raycast_volume
 
 __all__ = ["RaycastMaps", "TSDFVolume", "check_intrinsics", "check_pose"]
 
-ALLOC_STRIDE = 2  # every 2nd pixel in u and v places blocks (the band radius covers the gap)
+ALLOC_STRIDE = 2  # every 2nd pixel in u and v places blocks (4-8 mm apart: blocks are 64 mm)
 GRID_MARGIN = 8  # blocks added on each side when the block-index grid grows
 POSE_TOL = 1e-2
 
@@ -246,21 +246,20 @@ class TSDFVolume:
     def _allocate(self, depth: np.ndarray, fxyc: tuple[float, ...], T: np.ndarray) -> np.ndarray:
         """Allocate the blocks of this frame's truncation band; returns their pool indices."""
         fx, fy, cx, cy = fxyc
-        pts, rad = kern.frame_points(
+        near, far, lo_w, hi_w = kern.band_segments(
             depth, T[:3, :3], T[:3, 3].copy(), fx, fy, cx, cy, ALLOC_STRIDE, self.max_depth,
             self.trunc,
         )  # fmt: skip
-        if len(pts) == 0:
+        if len(near) == 0:
             return np.zeros(0, dtype=np.int64)
         bs = self.block_size
-        r = float(rad.max())
-        lo = np.floor((pts.min(axis=0) - r) / bs).astype(np.int64)
-        hi = np.floor((pts.max(axis=0) + r) / bs).astype(np.int64)
+        lo = np.floor(lo_w / bs).astype(np.int64)
+        hi = np.floor(hi_w / bs).astype(np.int64)
         self._ensure_grid(lo, hi)
         self.n_frames += 1
         frame = self.n_frames
         cells = kern.touched_cells(
-            pts, rad, bs, self._origin, np.array(self._grid.shape, dtype=np.int64),
+            near, far, bs, self._origin, np.array(self._grid.shape, dtype=np.int64),
             self._stamp, frame,
         )  # fmt: skip
         flat = self._grid.reshape(-1)
