@@ -77,6 +77,14 @@ def rgbd_command(
             "down-sampling, 2.5D Delaunay, triangles removed by their normal).",
         ),
     ] = "tsdf",
+    seed_triangulation: Annotated[
+        str,
+        typer.Option(
+            "--seed-triangulation",
+            help="seed method: stitched (default: one 2.5D Delaunay of the merged cloud on its "
+            "base plane) or per-view (each frame in its own image, then joined).",
+        ),
+    ] = "stitched",
     box: Annotated[
         str | None,
         typer.Option("--box", help="Object mode: xmin,ymin,zmin,xmax,ymax,zmax, m."),
@@ -107,6 +115,7 @@ def rgbd_command(
 
     common.require_choice(mode, "--mode", ("environment", "object"))
     common.require_choice(method, "--method", ("tsdf", "seed"))
+    common.require_choice(seed_triangulation, "--seed-triangulation", ("stitched", "per-view"))
     settings: dict[str, Any] = {}
     if config is not None:
         from meshwright.report.metrics import read_json_object
@@ -116,6 +125,7 @@ def rgbd_command(
     settings.update(
         method=method,
         mode=mode,
+        seed_triangulation=seed_triangulation.replace("-", "_"),
         poses="given" if poses is not None else "track",
         voxel=voxel,
         trunc=trunc,
