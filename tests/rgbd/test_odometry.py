@@ -202,9 +202,9 @@ def test_7scenes_frame_to_frame_ate(data_dir, first):
     truth = np.stack([p.as_matrix() for p in src.poses.poses])
     depths, colours = zip(*(src.read(i) for i in range(len(src))), strict=True)
     est = [truth[0]]
-    prev = frame_maps(prepare_depth(depths[0]), colours[0], K)
+    prev = frame_maps(prepare_depth(depths[0], min_depth=0.2, max_depth=4.0), colours[0], K)
     for d, c in zip(depths[1:], colours[1:], strict=True):
-        cur = frame_maps(prepare_depth(d), c, K)
+        cur = frame_maps(prepare_depth(d, min_depth=0.2, max_depth=4.0), c, K)
         res = track(None, None, K, prev, source=cur)
         assert res.ok, res.reason
         est.append(est[-1] @ res.transform)

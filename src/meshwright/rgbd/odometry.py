@@ -316,7 +316,7 @@ def track(
     max_translation: float = 0.3,
     max_rotation_deg: float = 30.0,
     source: FrameMaps | None = None,
-    tolerance: float = 1e-6,
+    tolerance: float = 1e-5,
 ) -> TrackResult:
     """Pose of a new RGB-D frame relative to model maps (hybrid point-to-plane + photometric ICP).
 
@@ -370,7 +370,8 @@ def track(
     if not np.any(np.asarray(model.valid)):
         return _fail(T0.copy(), "the model maps are empty (nothing to track against)")
     tgt = _target_pyramid(model, levels)
-    src = _pyramid(source.vertex, source.normal, source.intensity, levels)
+    # cached on the frame's maps: the same pyramid serves when the frame becomes the target
+    src = _target_pyramid(source, levels)
     its = list(iterations)[-levels:]
     while len(its) < levels:
         its.insert(0, its[0])
@@ -396,7 +397,7 @@ def track(
                 sv, sn, si, T, tv, tn, ti, tgx, tgy,
                 Kl[0, 0], Kl[1, 1], Kl[0, 2], Kl[1, 2],
                 distance_threshold, cos_thr, geometric_sigma, photometric_sigma,
-                w_geo, w_photo, depth_weight, stride, lev == 0,
+                w_geo, w_photo, depth_weight, stride, lev == 0 and (converged or k == n_it),
             )  # fmt: skip
             acc = rows.sum(axis=0)
             if acc[_k.OFF_STATS + 1] < 6:
@@ -415,6 +416,8 @@ def track(
             total_iters += 1
             if np.max(np.abs(xi)) < tolerance:
                 converged = True
+                if lev > 0:
+                    break
     n_inl = acc[_k.OFF_STATS + 1]
     n_src = max(acc[_k.OFF_STATS], 1.0)
     stats: dict[str, float] = {
