@@ -9,15 +9,18 @@ Each side runs in its own child process (so that the peak memory, ``ru_maxrss``,
 the frames are read and decoded first (not timed), the JIT / library is warmed up on a
 throw-away volume, then the N frames are integrated and timed (meshwright's time includes the
 uint16 millimetre -> float32 metre conversion; Open3D takes the uint16 image and the depth scale).
-Prints frames/s of both and the ratio meshwright / Open3D (> 1: meshwright is faster), the peak
-resident memory of each process and the volume's own memory, then meshwright's raycast time at
-640 x 480 and 320 x 240 (the tracking sizes), and the median distance between the two meshes
-both ways.
+Both children run with ``OMP_WAIT_POLICY=PASSIVE`` unless set (see ``rgbd.tsdf``). The load
+average before and after is printed: on a shared machine the absolute rates move with it, the
+ratio much less. Prints frames/s of both and the ratio meshwright / Open3D (> 1: meshwright
+is faster), the peak resident memory of each process and the volume's own memory, then
+meshwright's raycast time at 640 x 480 and 320 x 240 (the tracking sizes), and the median
+distance between the two meshes both ways.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -140,11 +143,16 @@ def child(which: str, n: int, voxel: float, out: str) -> None:
 
 
 def spawn(which: str, n: int, voxel: float, out: Path) -> dict[str, Any]:
+    # both sides with OpenMP threads that sleep at barriers (meshwright's default; Open3D
+    # gets the same so that neither spins against the other processes on a shared machine)
+    env = dict(os.environ)
+    env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     proc = subprocess.run(
         [sys.executable, __file__, "--child", which, str(n), str(voxel), str(out)],
         capture_output=True,
         text=True,
         check=True,
+        env=env,
     )
     line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1]
     return dict(json.loads(line[len("RESULT ") :]))
@@ -172,6 +180,7 @@ def main() -> None:
     voxel = float(sys.argv[2]) if len(sys.argv) > 2 else 0.008
     if not SEQ.is_dir():
         sys.exit(f"missing data: {SEQ}")
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         ours = spawn("meshwright", n, voxel, Path(tmp) / "ours.npz")
         theirs = spawn("open3d", n, voxel, Path(tmp) / "open3d.npz")
@@ -179,7 +188,8 @@ def main() -> None:
     fps_ours, fps_o3d = n / ours["seconds"], n / theirs["seconds"]
     mib = 2.0**20
     print(f"TSDF integration, {n} frames 640x480, voxel {voxel * 1000:g} mm, trunc "
-          f"{TRUNC_VOXELS:g} voxels, max depth {MAX_DEPTH:g} m")  # fmt: skip
+          f"{TRUNC_VOXELS:g} voxels, max depth {MAX_DEPTH:g} m; {os.cpu_count()} cores, "
+          f"load average {load:.1f} -> {os.getloadavg()[0]:.1f}")  # fmt: skip
     print(f"  meshwright {fps_ours:7.1f} frames/s   open3d {fps_o3d:7.1f} frames/s   "
           f"ratio {fps_ours / fps_o3d:.2f}x")  # fmt: skip
     print(f"  peak RSS   meshwright {ours['peak_rss'] / mib:7.0f} MiB   open3d "

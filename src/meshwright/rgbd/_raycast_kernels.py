@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from meshwright.rgbd._tsdf_kernels import trilinear, trilinear_color, voxel_slot
+from meshwright.rgbd._tsdf_kernels import UNSEEN_TEST, sample, voxel_slot
 
-TILE = 8
+TILE = 4
 
 
 @njit(cache=True, fastmath=True)
@@ -131,7 +131,9 @@ def raycast_kernel(
     B = 1 << S
     for v in prange(h):
         grad = np.empty(3)
-        col = np.empty(3)
+        col = np.zeros(3)
+        ps = np.empty(8, dtype=np.int64)
+        ks = np.empty(8, dtype=np.int64)
         y = (v - cy) / fy
         for u in range(w):
             ti = v // TILE
@@ -140,7 +142,7 @@ def raycast_kernel(
                 continue
             x = (u - cx) / fx
             norm = np.sqrt(x * x + y * y + 1.0)
-            z = max(min_depth, zmin[ti, tj] - trunc)
+            z = max(min_depth, zmin[ti, tj] - 1.5 * voxel)
             z_end = min(max_depth, zmax[ti, tj] + voxel)
             # ray in voxel units: g(z) = o + z * d
             d0 = (Rcw[0, 0] * x + Rcw[0, 1] * y + Rcw[0, 2]) * inv_voxel
@@ -183,11 +185,11 @@ def raycast_kernel(
                         have_prev = False
                     z = z_exit + 0.01 * voxel
                     continue
-                if weight[p, k] <= 0.0:
+                val = tsdf[p, k]
+                if val > UNSEEN_TEST:
                     z += 0.5 * trunc / norm
                     have_prev = False
                     continue
-                val = tsdf[p, k]
                 if val < 0.0:
                     if have_prev:
                         hit = True
@@ -199,21 +201,22 @@ def raycast_kernel(
                 z += max(val * trunc, voxel) / norm
             if not hit:
                 continue
-            # two Newton steps on the trilinear tsdf along the ray
-            good = True
-            for _ in range(2):
-                ok, f = trilinear(
-                    grid, origin, S, tsdf, weight, o0 + z * d0, o1 + z * d1, o2 + z * d2, grad
-                )
-                slope = grad[0] * d0 + grad[1] * d1 + grad[2] * d2
-                if not ok or slope >= 0.0:
-                    good = False
-                    break
-                dz = -f / slope
-                lim = voxel / norm
-                z += min(lim, max(-lim, dz))
+            # a Newton step on the trilinear tsdf along the ray, then normal and colour there
+            ok, f = sample(
+                grid, origin, S, tsdf, weight, color, False,
+                o0 + z * d0, o1 + z * d1, o2 + z * d2, ps, ks, grad, col,
+            )  # fmt: skip
+            slope = grad[0] * d0 + grad[1] * d1 + grad[2] * d2
+            if not ok or slope >= 0.0:
+                continue
+            lim = voxel / norm
+            z += min(lim, max(-lim, -f / slope))
+            ok, f = sample(
+                grid, origin, S, tsdf, weight, color, use_color,
+                o0 + z * d0, o1 + z * d1, o2 + z * d2, ps, ks, grad, col,
+            )  # fmt: skip
             gn = np.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
-            if not good or gn <= 0.0 or z < min_depth or z > max_depth:
+            if not ok or gn <= 0.0 or z < min_depth or z > max_depth:
                 continue
             # world normal -> camera frame (R_wc = Rcw^T)
             depth[v, u] = z
@@ -226,8 +229,5 @@ def raycast_kernel(
                 ) / gn
             valid[v, u] = True
             if use_color:
-                trilinear_color(
-                    grid, origin, S, weight, color, o0 + z * d0, o1 + z * d1, o2 + z * d2, col
-                )
                 for ch in range(3):
                     rgb[v, u, ch] = np.uint8(min(255.0, max(0.0, col[ch] + 0.5)))

@@ -5,7 +5,8 @@ Storage: blocks of ``B^3`` voxels in pools (``tsdf`` and ``weight`` ``(cap, B^3)
 ``color`` ``(cap, B^3, 3) float32``); a dense grid of block indices (``int32``, -1 = no block)
 whose cell ``(i, j, k)`` is the block at block coordinate ``origin + (i, j, k)``. Voxel
 ``(x, y, z)`` (global integer indices) sits at the world point ``(x, y, z) * voxel``; inside its
-block it is entry ``lx + B * (ly + B * lz)``. Written by hand: no library offers a sparse,
+block it is entry ``lx + B * (ly + B * lz)``. A voxel never observed holds tsdf ``UNSEEN``
+(weight 0), so that the readers test the tsdf alone. Written by hand: no library offers a sparse,
 coloured TSDF on the CPU that is faster than Open3D's (which these kernels replace).
 """
 
@@ -13,6 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit, prange
+
+UNSEEN = 4.0  # tsdf of a voxel never observed (fused values lie in [-1, 1])
+UNSEEN_TEST = 1.5  # tsdf above this: unobserved (readers need not read the weights)
 
 
 @njit(cache=True, fastmath=True)
@@ -220,51 +224,93 @@ def voxel_slot(
 
 
 @njit(cache=True, inline="always")
-def _observed(
-    grid: np.ndarray, origin: np.ndarray, S: int, tsdf: np.ndarray, weight: np.ndarray,
-    x: int, y: int, z: int,
-) -> tuple[bool, float]:  # fmt: skip
-    p, k = voxel_slot(grid, origin, S, x, y, z)
-    if p < 0:
-        return False, 0.0
-    if weight[p, k] <= 0.0:
-        return False, 0.0
-    return True, tsdf[p, k]
+def cell_corners(
+    grid: np.ndarray,
+    origin: np.ndarray,
+    S: int,
+    tsdf: np.ndarray,
+    x0: int,
+    y0: int,
+    z0: int,
+    ps: np.ndarray,
+    ks: np.ndarray,
+) -> bool:
+    """Pool index and entry of the 8 voxels of the cell with lower corner ``(x0, y0, z0)`` into
+    ``ps`` / ``ks`` (corner ``c``: ``+x`` if ``c & 1``, ``+y`` if ``c & 2``, ``+z`` if ``c & 4``);
+    False when one is missing or unobserved (tsdf above ``UNSEEN_TEST``). One grid lookup
+    when the cell lies in one block."""
+    B = 1 << S
+    m = B - 1
+    lx = x0 - (origin[0] << S)
+    ly = y0 - (origin[1] << S)
+    lz = z0 - (origin[2] << S)
+    if (lx & m) != m and (ly & m) != m and (lz & m) != m:
+        bx = lx >> S
+        by = ly >> S
+        bz = lz >> S
+        if bx < 0 or by < 0 or bz < 0:
+            return False
+        if bx >= grid.shape[0] or by >= grid.shape[1] or bz >= grid.shape[2]:
+            return False
+        p = grid[bx, by, bz]
+        if p < 0:
+            return False
+        k0 = (lx & m) | ((ly & m) << S) | ((lz & m) << (2 * S))
+        for c in range(8):
+            k = k0 + (c & 1) + (((c >> 1) & 1) << S) + ((c >> 2) << (2 * S))
+            if tsdf[p, k] > UNSEEN_TEST:
+                return False
+            ps[c] = p
+            ks[c] = k
+        return True
+    for c in range(8):
+        p, k = voxel_slot(grid, origin, S, x0 + (c & 1), y0 + ((c >> 1) & 1), z0 + (c >> 2))
+        if p < 0:
+            return False
+        if tsdf[p, k] > UNSEEN_TEST:
+            return False
+        ps[c] = p
+        ks[c] = k
+    return True
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def trilinear(
+def sample(
     grid: np.ndarray,
     origin: np.ndarray,
     S: int,
     tsdf: np.ndarray,
     weight: np.ndarray,
+    color: np.ndarray,
+    use_color: bool,
     gx: float,
     gy: float,
     gz: float,
+    ps: np.ndarray,
+    ks: np.ndarray,
     out_grad: np.ndarray,
+    out_color: np.ndarray,
 ) -> tuple[bool, float]:
-    """TSDF at the point ``(gx, gy, gz)`` (voxel units) by trilinear interpolation.
-
-    Writes the gradient of the interpolant (per voxel unit) to ``out_grad``. Returns
-    ``(False, 0)`` when one of the 8 voxels is missing or unobserved (weight 0).
-    """
+    """TSDF at the point ``(gx, gy, gz)`` (voxel units) by trilinear interpolation, the
+    gradient of the interpolant (per voxel unit) into ``out_grad`` and, with ``use_color``, the
+    trilinear colour into ``out_color``. ``(False, 0)`` when one of the 8 voxels is missing or
+    unobserved. ``ps``, ``ks``: scratch, 8 int64 each."""
     x0 = int(np.floor(gx))
     y0 = int(np.floor(gy))
     z0 = int(np.floor(gz))
+    if not cell_corners(grid, origin, S, tsdf, x0, y0, z0, ps, ks):
+        return False, 0.0
     fx = gx - x0
     fy = gy - y0
     fz = gz - z0
-    ok0, v0 = _observed(grid, origin, S, tsdf, weight, x0, y0, z0)
-    ok1, v1 = _observed(grid, origin, S, tsdf, weight, x0 + 1, y0, z0)
-    ok2, v2 = _observed(grid, origin, S, tsdf, weight, x0, y0 + 1, z0)
-    ok3, v3 = _observed(grid, origin, S, tsdf, weight, x0 + 1, y0 + 1, z0)
-    ok4, v4 = _observed(grid, origin, S, tsdf, weight, x0, y0, z0 + 1)
-    ok5, v5 = _observed(grid, origin, S, tsdf, weight, x0 + 1, y0, z0 + 1)
-    ok6, v6 = _observed(grid, origin, S, tsdf, weight, x0, y0 + 1, z0 + 1)
-    ok7, v7 = _observed(grid, origin, S, tsdf, weight, x0 + 1, y0 + 1, z0 + 1)
-    if not (ok0 and ok1 and ok2 and ok3 and ok4 and ok5 and ok6 and ok7):
-        return False, 0.0
+    v0 = tsdf[ps[0], ks[0]]
+    v1 = tsdf[ps[1], ks[1]]
+    v2 = tsdf[ps[2], ks[2]]
+    v3 = tsdf[ps[3], ks[3]]
+    v4 = tsdf[ps[4], ks[4]]
+    v5 = tsdf[ps[5], ks[5]]
+    v6 = tsdf[ps[6], ks[6]]
+    v7 = tsdf[ps[7], ks[7]]
     # interpolate along x, then y, then z
     a00 = v0 + (v1 - v0) * fx
     a10 = v2 + (v3 - v2) * fx
@@ -273,53 +319,20 @@ def trilinear(
     b0 = a00 + (a10 - a00) * fy
     b1 = a01 + (a11 - a01) * fy
     value = b0 + (b1 - b0) * fz
-    dx00 = v1 - v0
-    dx10 = v3 - v2
-    dx01 = v5 - v4
-    dx11 = v7 - v6
-    dxb0 = dx00 + (dx10 - dx00) * fy
-    dxb1 = dx01 + (dx11 - dx01) * fy
+    dxb0 = (v1 - v0) + ((v3 - v2) - (v1 - v0)) * fy
+    dxb1 = (v5 - v4) + ((v7 - v6) - (v5 - v4)) * fy
     out_grad[0] = dxb0 + (dxb1 - dxb0) * fz
     out_grad[1] = (a10 - a00) + ((a11 - a01) - (a10 - a00)) * fz
     out_grad[2] = b1 - b0
+    if use_color:
+        for ch in range(3):
+            out_color[ch] = 0.0
+        for c in range(8):
+            wc = (fx if c & 1 else 1.0 - fx) * (fy if (c >> 1) & 1 else 1.0 - fy)
+            wc *= fz if c >> 2 else 1.0 - fz
+            for ch in range(3):
+                out_color[ch] += wc * color[ps[c], ks[c], ch]
     return True, value
-
-
-@njit(cache=True, fastmath=True, inline="always")
-def trilinear_color(
-    grid: np.ndarray,
-    origin: np.ndarray,
-    S: int,
-    weight: np.ndarray,
-    color: np.ndarray,
-    gx: float,
-    gy: float,
-    gz: float,
-    out: np.ndarray,
-) -> None:
-    """Colour at ``(gx, gy, gz)`` (voxel units), trilinear over the observed voxels."""
-    x0 = int(np.floor(gx))
-    y0 = int(np.floor(gy))
-    z0 = int(np.floor(gz))
-    fx = gx - x0
-    fy = gy - y0
-    fz = gz - z0
-    out[:] = 0.0
-    total = 0.0
-    for c in range(8):
-        p, k = voxel_slot(grid, origin, S, x0 + (c & 1), y0 + ((c >> 1) & 1), z0 + (c >> 2))
-        if p < 0 or weight[p, k] <= 0.0:
-            continue
-        wx = fx if c & 1 else 1.0 - fx
-        wy = fy if (c >> 1) & 1 else 1.0 - fy
-        wz = fz if c >> 2 else 1.0 - fz
-        wc = wx * wy * wz
-        total += wc
-        for ch in range(3):
-            out[ch] += wc * color[p, k, ch]
-    if total > 0.0:
-        for ch in range(3):
-            out[ch] /= total
 
 
 @njit(cache=True, fastmath=True, parallel=True)
@@ -334,24 +347,29 @@ def sample_points(
     pts: np.ndarray,
     voxel: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit normals (tsdf gradient, pointing to free space), colours and validity at points."""
+    """Unit normals (tsdf gradient, pointing to free space), colours and validity at points
+    (False where a voxel of the point's cell is missing or unobserved)."""
     n = pts.shape[0]
-    normals = np.full((n, 3), np.nan)
+    normals = np.zeros((n, 3))
     colors = np.zeros((n, 3), dtype=np.uint8)
     ok = np.zeros(n, dtype=np.bool_)
     for i in prange(n):
         grad = np.empty(3)
         col = np.empty(3)
-        gx, gy, gz = pts[i, 0] / voxel, pts[i, 1] / voxel, pts[i, 2] / voxel
-        good, _ = trilinear(grid, origin, S, tsdf, weight, gx, gy, gz, grad)
-        if good:
-            g = np.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
-            if g > 0.0:
-                for a in range(3):
-                    normals[i, a] = grad[a] / g
-                ok[i] = True
+        ps = np.empty(8, dtype=np.int64)
+        ks = np.empty(8, dtype=np.int64)
+        good, _ = sample(
+            grid, origin, S, tsdf, weight, color, use_color,
+            pts[i, 0] / voxel, pts[i, 1] / voxel, pts[i, 2] / voxel, ps, ks, grad, col,
+        )  # fmt: skip
+        if not good:
+            continue
+        g = np.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
+        if g > 0.0:
+            for a in range(3):
+                normals[i, a] = grad[a] / g
+            ok[i] = True
         if use_color:
-            trilinear_color(grid, origin, S, weight, color, gx, gy, gz, col)
             for ch in range(3):
                 colors[i, ch] = np.uint8(min(255.0, max(0.0, col[ch] + 0.5)))
     return normals, colors, ok
@@ -376,7 +394,7 @@ def gather_chunk(
         for j in range(size):
             for k in range(size):
                 p, e = voxel_slot(grid, origin, S, start[0] + i, start[1] + j, start[2] + k)
-                if p >= 0 and weight[p, e] > 0.0:
+                if p >= 0 and tsdf[p, e] < UNSEEN_TEST:
                     vol[i, j, k] = tsdf[p, e]
                     seen[i, j, k] = True
     mask = np.zeros((size, size, size), dtype=np.bool_)

@@ -21,6 +21,7 @@ Poses are camera-to-world 4x4; a rotation that is orthonormal only to about 1e-2
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -32,6 +33,12 @@ from meshwright.rgbd import _tsdf_kernels as kern
 from meshwright.rgbd.raycast import RaycastMaps, raycast_volume
 
 __all__ = ["RaycastMaps", "TSDFVolume", "check_intrinsics", "check_pose"]
+
+# OpenMP threads that sleep at the end of a parallel kernel instead of spinning: on a machine
+# whose cores are shared (2 cores, other processes) spinning threads stall every barrier by
+# a time slice (integration at 15 instead of 28 frames/s here). Read when numba first starts
+# its thread pool; a value set by the user wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 ALLOC_STRIDE = 2  # every 2nd pixel in u and v places blocks (4-8 mm apart: blocks are 64 mm)
 GRID_MARGIN = 8  # blocks added on each side when the block-index grid grows
@@ -155,7 +162,7 @@ class TSDFVolume:
         cap = 256
         self._n = 0
         self._coords = np.zeros((cap, 3), dtype=np.int64)
-        self._tsdf = np.ones((cap, b3), dtype=np.float32)
+        self._tsdf = np.full((cap, b3), kern.UNSEEN, dtype=np.float32)
         self._weight = np.zeros((cap, b3), dtype=np.float32)
         self._minval = np.full(cap, 2.0, dtype=np.float32)
         self._color = np.zeros((cap, b3, 3) if self.color else (1, 1, 3), dtype=np.float32)
@@ -236,7 +243,7 @@ class TSDFVolume:
         )
         b3 = self.block**3
         self._coords = _grown(self._coords, new, 0)
-        self._tsdf = _grown(self._tsdf, new, 1.0)
+        self._tsdf = _grown(self._tsdf, new, kern.UNSEEN)
         self._weight = _grown(self._weight, new, 0.0)
         self._minval = _grown(self._minval, new, 2.0)
         if self.color:
