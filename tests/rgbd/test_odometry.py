@@ -9,7 +9,13 @@ import pytest
 
 from meshwright.core.errors import ValidationError
 from meshwright.evaluate.trajectory import absolute_trajectory_error
-from meshwright.rgbd.odometry import FrameMaps, frame_maps, intensity_from_color, track
+from meshwright.rgbd.odometry import (
+    FrameMaps,
+    frame_maps,
+    intensity_from_color,
+    track,
+    track_sequence,
+)
 from meshwright.synth.rgbd import KinectNoise, default_rgbd_cameras, rgbd_sequence
 from meshwright.synth.scene import default_scene
 
@@ -84,6 +90,22 @@ def test_two_frames_apart_and_the_initial_guess(noisy_seq):
     # started at the truth it stays there (and needs fewer iterations)
     res2 = track(f2.depth, f2.color, K, frame_maps(f0.depth, f0.color, K), init=truth)
     assert res2.ok and _errors(res2.transform, truth)[0] < 4e-3
+
+
+def test_track_sequence_follows_the_truth(noisy_seq):
+    K = noisy_seq.frames[0].camera.K
+    truth = np.stack([p.as_matrix() for p in noisy_seq.trajectory.poses])
+    frames = [(f.depth, f.color) for f in noisy_seq.frames]
+    poses, results = track_sequence(frames, K, first_pose=truth[0], keyframe_every=2)
+    assert len(results) == len(frames) - 1 and all(r.ok for r in results)
+    assert absolute_trajectory_error(poses, truth)["rmse"] < 3e-3
+    # a blank frame fails, keeps the predicted pose and does not become a keyframe
+    frames.insert(2, (np.zeros_like(frames[0][0]), frames[0][1]))
+    poses, results = track_sequence(frames, K, first_pose=truth[0])
+    assert [r.ok for r in results] == [True, False, True]
+    assert results[1].reason == "the frame has no valid depth"
+    keep = [0, 1, 3]
+    assert absolute_trajectory_error(poses[keep], truth)["rmse"] < 4e-3
 
 
 def test_raycast_like_maps_with_colour_are_tracked(exact_seq):
@@ -188,9 +210,10 @@ def _open3d_hybrid(depths, colours, K):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("first", [400, 540])
-def test_7scenes_frame_to_frame_ate(data_dir, first):
-    """40 real Kinect frames chained frame to frame: ATE below a measured bound (with margin)
-    and no worse than Open3D's hybrid RGB-D odometry on the same frames."""
+def test_7scenes_tracking_ate(data_dir, first):
+    """40 real Kinect frames: ATE of frame-to-keyframe tracking below a measured bound (with
+    margin) and below Open3D's hybrid RGB-D odometry chained frame to frame on the same frames;
+    frame-to-frame chaining of :func:`track` no worse than Open3D's either."""
     from meshwright.io.rgbd_folder import open_rgbd_folder
     from meshwright.rgbd.preprocess import prepare_depth
 
@@ -201,16 +224,21 @@ def test_7scenes_frame_to_frame_ate(data_dir, first):
     K = np.asarray(src.camera.K)
     truth = np.stack([p.as_matrix() for p in src.poses.poses])
     depths, colours = zip(*(src.read(i) for i in range(len(src))), strict=True)
-    est = [truth[0]]
-    prev = frame_maps(prepare_depth(depths[0], min_depth=0.2, max_depth=4.0), colours[0], K)
-    for d, c in zip(depths[1:], colours[1:], strict=True):
-        cur = frame_maps(prepare_depth(d, min_depth=0.2, max_depth=4.0), c, K)
-        res = track(None, None, K, prev, source=cur)
+    prepared = [prepare_depth(d, min_depth=0.2, max_depth=4.0) for d in depths]
+    poses, results = track_sequence(zip(prepared, colours, strict=True), K, first_pose=truth[0])
+    assert all(r.ok for r in results), [r.reason for r in results if not r.ok]
+    chained = [truth[0]]
+    for i in range(1, len(prepared)):
+        prev = frame_maps(prepared[i - 1], colours[i - 1], K)
+        res = track(prepared[i], colours[i], K, prev)
         assert res.ok, res.reason
-        est.append(est[-1] @ res.transform)
-        prev = cur
-    mine = absolute_trajectory_error(np.array(est), truth)["rmse"]
+        chained.append(chained[-1] @ res.transform)
+    keyed = absolute_trajectory_error(poses, truth)["rmse"]
+    chain = absolute_trajectory_error(np.array(chained), truth)["rmse"]
     theirs = absolute_trajectory_error(truth[0] @ _open3d_hybrid(depths, colours, K), truth)["rmse"]
+    print(f"frames {first}-{first + 39}: keyframes {keyed:.4f} m, chained {chain:.4f} m, "
+          f"Open3D hybrid {theirs:.4f} m")  # fmt: skip
     bound = {400: 0.03, 540: 0.03}[first]
-    assert mine < bound, (mine, theirs)
-    assert mine < 1.1 * theirs + 0.003, (mine, theirs)
+    assert keyed < bound, (keyed, chain, theirs)
+    assert keyed < theirs, (keyed, chain, theirs)
+    assert chain < 1.1 * theirs + 0.003, (keyed, chain, theirs)

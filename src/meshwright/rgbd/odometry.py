@@ -22,6 +22,7 @@ guess. ``TrackResult.ok`` is then False and ``reason`` says why.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -38,6 +39,7 @@ __all__ = [
     "frame_maps",
     "intensity_from_color",
     "track",
+    "track_sequence",
 ]
 
 #: depth steps larger than this fraction of the depth are edges (no normal, no averaging)
@@ -480,3 +482,63 @@ def track(
         information=info,
         condition=cond,
     )
+
+
+def track_sequence(
+    frames: Iterable[tuple[Any, Any]],
+    K: Any,
+    *,
+    first_pose: Any = None,
+    keyframe_every: int = 10,
+    min_keyframe_overlap: float = 0.5,
+    **options: Any,
+) -> tuple[np.ndarray, list[TrackResult]]:
+    """Frame-to-keyframe tracking of a sequence without a volume.
+
+    Each frame is tracked against the last keyframe's maps (from the constant-velocity guess),
+    which drifts less than chaining frame to frame; a new keyframe starts every
+    ``keyframe_every`` frames or once the overlap (inlier fraction) falls below
+    ``min_keyframe_overlap``. A frame that fails keeps the predicted pose, is reported (its
+    result has ``ok=False``) and never becomes a keyframe.
+
+    Args:
+        frames: (depth, intensity or RGB colour or None) per frame, depth in metres.
+        K: (3, 3) intrinsics.
+        first_pose: camera-to-world pose of the first frame (default identity).
+        keyframe_every, min_keyframe_overlap: keyframe policy.
+        options: passed on to :func:`track`.
+
+    Returns:
+        ``(poses, results)``: (n, 4, 4) camera-to-world poses and one :class:`TrackResult`
+        per frame after the first.
+    """
+    Km = _check_K(K)
+    P0 = np.eye(4) if first_pose is None else np.asarray(first_pose, dtype=np.float64)
+    poses: list[np.ndarray] = []
+    results: list[TrackResult] = []
+    key: FrameMaps | None = None
+    key_pose = P0
+    key_at = 0
+    velocity = np.eye(4)
+    for n, (depth, intensity) in enumerate(frames):
+        cur = frame_maps(depth, intensity, Km)
+        if key is None:
+            poses.append(P0)
+            key, key_pose, key_at = cur, P0, n
+            continue
+        guess = poses[-1] @ velocity
+        res = track(
+            None, None, Km, key, source=cur, init=np.linalg.inv(key_pose) @ guess, **options
+        )
+        results.append(res)
+        if not res.ok:
+            poses.append(guess)
+            continue
+        pose = key_pose @ res.transform
+        velocity = np.linalg.inv(poses[-1]) @ pose
+        poses.append(pose)
+        if n - key_at >= keyframe_every or res.inlier_fraction < min_keyframe_overlap:
+            key, key_pose, key_at = cur, pose, n
+    if not poses:
+        raise ValidationError("no frames to track")
+    return np.stack(poses), results
