@@ -1,9 +1,10 @@
 """Numba kernels of the sparse TSDF volume (:mod:`meshwright.rgbd.tsdf`): block allocation,
 integration, voxel lookups and trilinear sampling.
 
-Storage: blocks of ``B^3`` voxels in pools (``tsdf`` and ``weight`` ``(cap, B^3) float32``,
-``color`` ``(cap, B^3, 3) float32``); a dense grid of block indices (``int32``, -1 = no block)
-whose cell ``(i, j, k)`` is the block at block coordinate ``origin + (i, j, k)``. Voxel
+Storage: blocks of ``B^3`` voxels in pools (``tsdf`` ``(cap, B^3) float32``, ``weight``
+``(cap, B^3) uint16``, ``color`` ``(cap, B^3, 3) uint16`` in 1/256 of a digital number); a
+dense grid of block indices (``int32``, -1 = no block) whose cell ``(i, j, k)`` is the block
+at block coordinate ``origin + (i, j, k)``. Voxel
 ``(x, y, z)`` (global integer indices) sits at the world point ``(x, y, z) * voxel``; inside its
 block it is entry ``lx + B * (ly + B * lz)``. A voxel never observed holds tsdf ``UNSEEN``
 (weight 0), so that the readers test the tsdf alone. Written by hand: no library offers a sparse,
@@ -16,6 +17,7 @@ import numpy as np
 from numba import njit, prange
 
 UNSEEN = 4.0  # tsdf of a voxel never observed (fused values lie in [-1, 1])
+MAX_WEIGHT = 65535  # uint16 weights stop counting here (the average then moves 1/65536)
 UNSEEN_TEST = 1.5  # tsdf above this: unobserved (readers need not read the weights)
 
 
@@ -182,17 +184,20 @@ def integrate_blocks(
                     if val > 1.0:
                         val = 1.0
                     k = base + lx
-                    w0 = weight[p, k]
+                    wi = weight[p, k]
+                    w0 = float(wi)
                     w1 = w0 + 1.0
                     iw = 1.0 / w1
                     fused = (tsdf[p, k] * w0 + val) * iw
                     tsdf[p, k] = fused
                     if fused < lowest:
                         lowest = fused
-                    weight[p, k] = w1
+                    if wi < MAX_WEIGHT:
+                        weight[p, k] = wi + 1
                     if use_color:
                         for ch in range(3):
-                            color[p, k, ch] = (color[p, k, ch] * w0 + image[v, u, ch]) * iw
+                            c = (color[p, k, ch] * w0 + image[v, u, ch] * 256.0) * iw
+                            color[p, k, ch] = np.uint16(c + 0.5)
                     cnt += 1
         counts[bi] = cnt
         if lowest < minval[p]:
@@ -332,6 +337,8 @@ def sample(
             wc *= fz if c >> 2 else 1.0 - fz
             for ch in range(3):
                 out_color[ch] += wc * color[ps[c], ks[c], ch]
+        for ch in range(3):
+            out_color[ch] *= 1.0 / 256.0
     return True, value
 
 

@@ -2,8 +2,9 @@
 
 KinectFusion (Newcombe et al. 2011) with voxel hashing's sparse storage (Niessner et al.
 2013): the volume is a set of blocks of ``block^3`` voxels, allocated where a frame's
-truncation band passes (the blocks that the ray segment ``depth ± trunc`` of every second
-pixel crosses, as Open3D does), indexed by a dense, growable grid of block indices.
+truncation band passes (the blocks that the ray segment ``depth ± trunc`` of every third
+pixel in u and v crosses, as Open3D does it for every pixel), indexed by a dense, growable
+grid of block indices.
 Integration (numba, parallel over the blocks of the frame's band) projects each voxel centre
 to its nearest pixel and fuses ``sdf = depth - z`` (along the optical axis, metres) truncated
 to ``min(1, sdf / trunc)`` (voxels with ``sdf < -trunc``, depth 0 and depths beyond
@@ -11,9 +12,10 @@ to ``min(1, sdf / trunc)`` (voxels with ``sdf < -trunc``, depth 0 and depths bey
 same weights. Raycasting (:mod:`meshwright.rgbd.raycast`) and marching cubes
 (:mod:`meshwright.rgbd.marching`) read the same storage.
 
-Storage per voxel: tsdf and weight float32, colour 3 x float32 (20 bytes; colour only when
-``color=True``, 8 bytes otherwise). Written by hand (numba): Open3D's ``VoxelBlockGrid`` is
-the reference and is slower on the CPU (``benchmarks/bench_tsdf.py``).
+Storage per voxel: tsdf float32, weight uint16 (counts to 65535), colour 3 x uint16 in 1/256
+of a digital number (so that a running average with a large weight still moves): 12 bytes, 6
+without colour (Open3D's float32 layout: 20). Written by hand (numba): Open3D's
+``VoxelBlockGrid`` is the reference and is slower on the CPU (``benchmarks/bench_tsdf.py``).
 
 Poses are camera-to-world 4x4; a rotation that is orthonormal only to about 1e-2 (as the
 7-Scenes poses, 3e-4) is made orthonormal (nearest rotation by SVD) before use.
@@ -40,7 +42,7 @@ __all__ = ["RaycastMaps", "TSDFVolume", "check_intrinsics", "check_pose"]
 # its thread pool; a value set by the user wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-ALLOC_STRIDE = 2  # every 2nd pixel in u and v places blocks (4-8 mm apart: blocks are 64 mm)
+ALLOC_STRIDE = 3  # every 3rd pixel in u and v places blocks (5-15 mm apart; blocks: 64 mm)
 GRID_MARGIN = 8  # blocks added on each side when the block-index grid grows
 POSE_TOL = 1e-2
 
@@ -163,9 +165,9 @@ class TSDFVolume:
         self._n = 0
         self._coords = np.zeros((cap, 3), dtype=np.int64)
         self._tsdf = np.full((cap, b3), kern.UNSEEN, dtype=np.float32)
-        self._weight = np.zeros((cap, b3), dtype=np.float32)
+        self._weight = np.zeros((cap, b3), dtype=np.uint16)
         self._minval = np.full(cap, 2.0, dtype=np.float32)
-        self._color = np.zeros((cap, b3, 3) if self.color else (1, 1, 3), dtype=np.float32)
+        self._color = np.zeros((cap, b3, 3) if self.color else (1, 1, 3), dtype=np.uint16)
         self._grid: np.ndarray = np.full((1, 1, 1), -1, dtype=np.int32)
         self._stamp: np.ndarray = np.zeros((1, 1, 1), dtype=np.int32)
         self._origin = np.zeros(3, dtype=np.int64)
@@ -234,7 +236,7 @@ class TSDFVolume:
         new = max(n, 2 * cap)
         from meshwright.core.resources import check_memory
 
-        per_block = self.block**3 * (20 if self.color else 8)
+        per_block = self.block**3 * (12 if self.color else 6)
         check_memory(
             float(new * per_block),
             option=f"--voxel {self.voxel:g}",
@@ -244,10 +246,10 @@ class TSDFVolume:
         b3 = self.block**3
         self._coords = _grown(self._coords, new, 0)
         self._tsdf = _grown(self._tsdf, new, kern.UNSEEN)
-        self._weight = _grown(self._weight, new, 0.0)
+        self._weight = _grown(self._weight, new, 0)
         self._minval = _grown(self._minval, new, 2.0)
         if self.color:
-            self._color = _grown(self._color, new, 0.0)
+            self._color = _grown(self._color, new, 0)
         assert self._tsdf.shape == (new, b3)
 
     def _allocate(self, depth: np.ndarray, fxyc: tuple[float, ...], T: np.ndarray) -> np.ndarray:
@@ -409,7 +411,7 @@ def _positive(value: Any, name: str) -> float:
     return v
 
 
-def _grown(a: np.ndarray, n: int, fill: float) -> np.ndarray:
+def _grown(a: np.ndarray, n: int, fill: float | int) -> np.ndarray:
     out = np.full((n, *a.shape[1:]), fill, dtype=a.dtype)
     out[: a.shape[0]] = a
     return out
