@@ -294,7 +294,9 @@ class TSDFVolume:
             depth: (h, w) float depth along the optical axis, metres; 0 (or NaN) = invalid.
             K: 3x3 intrinsics of the depth image (OpenCV convention).
             cam_to_world: 4x4 camera-to-world pose.
-            color: (h, w, 3) uint8 RGB registered to ``depth``, or None (colour not updated).
+            color: (h, w, 3) uint8 RGB registered to ``depth``, or None (the colours are not
+                updated, but the weights grow: give every frame its colour, or none). Ignored
+                by a volume made with ``color=False``.
 
         Raises:
             ValidationError: bad shapes, dtypes, non-finite pose or intrinsics.
