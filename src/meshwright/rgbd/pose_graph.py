@@ -205,7 +205,7 @@ def optimise_trajectory(
             "older": a,
             "newer": b,
             "inlier_fraction": round(float(res.inlier_fraction), 4),
-            "rmse_m": float(res.rmse),
+            "rmse_m": float(res.rmse) if np.isfinite(res.rmse) else None,
             "accepted": False,
             "reason": res.reason,
         }
