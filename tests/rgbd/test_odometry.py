@@ -121,6 +121,22 @@ def test_raycast_like_maps_with_colour_are_tracked(exact_seq):
     assert _errors(res.transform, _truth(exact_seq, 0, 1))[0] < 1e-3
 
 
+def test_frame_to_model_against_a_tsdf_raycast(noisy_seq):
+    from meshwright.rgbd.tsdf import TSDFVolume
+
+    K = noisy_seq.frames[0].camera.K
+    truth = [p.as_matrix() for p in noisy_seq.trajectory.poses]
+    volume = TSDFVolume(0.004, max_depth=2.5)
+    volume.integrate(noisy_seq.frames[0].depth, K, truth[0], noisy_seq.frames[0].color)
+    volume.integrate(noisy_seq.frames[1].depth, K, truth[1], noisy_seq.frames[1].color)
+    model = volume.raycast(K, truth[1], 640, 480)
+    f2 = noisy_seq.frames[2]
+    res = track(f2.depth, f2.color, K, model)
+    assert res.ok, res.reason
+    dt, dr = _errors(res.transform, _truth(noisy_seq, 1, 2))
+    assert dt < 3e-3 and dr < 0.15
+
+
 def test_frame_maps_of_a_plane():
     K = np.array([[500.0, 0, 159.5], [0, 500.0, 119.5], [0, 0, 1]])
     depth = np.full((240, 320), 1.5, np.float32)

@@ -305,7 +305,7 @@ def track(
     init: Any = None,
     levels: int = 3,
     iterations: tuple[int, ...] = (10, 5, 4),
-    photometric_weight: float = 1.0,
+    photometric_weight: float | None = None,
     distance_threshold: float = 0.08,
     normal_angle_deg: float = 30.0,
     geometric_sigma: float = 0.005,
@@ -335,7 +335,10 @@ def track(
         iterations: Gauss-Newton iterations per level, coarse to fine (the last ``levels``
             entries are used; missing coarse entries repeat the first).
         photometric_weight: weight of the photometric term against the geometric one (0 =
-            geometric ICP only), after both are divided by their noise scales.
+            geometric ICP only), after both are divided by their noise scales. None: 1 against
+            :class:`FrameMaps` (frame to frame / keyframe), 2 against any other model (a TSDF
+            raycast, whose averaged surface constrains less than a frame's own depth; on the
+            7-Scenes frames 400-599 frame-to-model ATE 6.2 / 2.7 cm at 1, 3.7 / 2.8 cm at 2).
         distance_threshold: correspondence gate on the 3D distance, metres.
         normal_angle_deg: correspondence gate on the normal angle, degrees.
         geometric_sigma: noise scale and Huber threshold of the point-to-plane residual, m.
@@ -379,6 +382,8 @@ def track(
         its.insert(0, its[0])
     cos_thr = float(np.cos(np.radians(normal_angle_deg)))
     w_geo = 1.0 / geometric_sigma**2
+    if photometric_weight is None:
+        photometric_weight = 1.0 if isinstance(model, FrameMaps) else 2.0
     photo_on = photometric_weight > 0 and src[0][5] and tgt[0][5]
     w_photo = photometric_weight / photometric_sigma**2 if photo_on else 0.0
 
