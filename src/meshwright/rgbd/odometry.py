@@ -304,7 +304,7 @@ def track(
     *,
     init: Any = None,
     levels: int = 3,
-    iterations: tuple[int, ...] = (10, 5, 4),
+    iterations: tuple[int, ...] = (10, 4, 2),
     photometric_weight: float | None = None,
     distance_threshold: float = 0.08,
     normal_angle_deg: float = 30.0,
