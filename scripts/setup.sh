@@ -40,3 +40,13 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   .venv/bin/python -m pip install -q -e ".[dev]"
   echo "$want" > "$stamp"
 fi
+
+# Compile the RGB-D pipeline's numba kernels once into numba's cache (minutes on a fresh
+# machine; seconds when cached), so the first `meshwright demo` does not pay for it.
+kstamp=.venv/.meshwright-kernels
+kwant=$(cat src/meshwright/rgbd/*.py src/meshwright/pipelines/rgbd*.py | sha256sum | cut -d' ' -f1)
+if [ ! -f "$kstamp" ] || [ "$(cat "$kstamp")" != "$kwant" ]; then
+  echo "compiling meshwright's numba kernels (once)" >&2
+  .venv/bin/python -m meshwright._warmup >&2
+  echo "$kwant" > "$kstamp"
+fi
