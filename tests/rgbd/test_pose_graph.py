@@ -57,6 +57,11 @@ def test_loop_candidates_close_in_pose_far_in_time(loop):
     assert (0, N - 1) in pairs
     # neighbours in time are never candidates, far places never either
     assert not loop_candidates(truth, list(range(N)), min_gap=12, max_distance=0.05)
+    # a camera creeping along a line (1 cm a frame) closes no loop with its old neighbours
+    line = np.tile(np.eye(4), (100, 1, 1))
+    line[:, 0, 3] = np.arange(100) * 0.01
+    assert not loop_candidates(line, list(range(0, 100, 10)), min_gap=30)
+    assert loop_candidates(line, list(range(0, 100, 10)), min_gap=30, min_path=0.0, path_ratio=0.0)
 
 
 def test_loop_closure_reduces_the_drift(loop):

@@ -7,7 +7,7 @@ module
 1. picks keyframes (:func:`select_keyframes`: every ``every`` frames, or earlier after a large
    motion),
 2. lists loop candidates (:func:`loop_candidates`: keyframes close in pose, position and
-   viewing direction, but far apart in time),
+   viewing direction, but far apart in time and in the path travelled between them),
 3. verifies each candidate by registering the two keyframes' maps with
    :func:`meshwright.rgbd.odometry.track` (hybrid point-to-plane + photometric ICP) from the
    current relative pose; a loop is accepted when tracking succeeds with enough overlap,
@@ -79,12 +79,19 @@ def loop_candidates(
     max_distance: float = 0.5,
     max_angle_deg: float = 30.0,
     min_gap: int = 30,
+    min_path: float = 1.0,
+    path_ratio: float = 3.0,
     max_candidates: int = 3,
 ) -> list[tuple[int, int]]:
     """Pairs ``(older, newer)`` of keyframes at most ``max_distance`` metres and
-    ``max_angle_deg`` of viewing direction apart but at least ``min_gap`` frames apart in time;
-    for each newer keyframe the ``max_candidates`` nearest older ones."""
+    ``max_angle_deg`` of viewing direction apart but at least ``min_gap`` frames apart in time,
+    where the camera went away and came back: the path travelled between them is at least
+    ``min_path`` metres and ``path_ratio`` times their distance (a camera creeping along a
+    wall makes no loops: its old neighbours constrain less than its own tracking). For each
+    newer keyframe the ``max_candidates`` nearest older ones."""
     P = _check_poses(poses)
+    steps = np.linalg.norm(np.diff(P[:, :3, 3], axis=0), axis=1)
+    travelled = np.concatenate([[0.0], np.cumsum(steps)])
     out: list[tuple[int, int]] = []
     for b in keyframes:
         found = []
@@ -92,6 +99,9 @@ def loop_candidates(
             if b - a < min_gap:
                 continue
             dist = float(np.linalg.norm(P[a][:3, 3] - P[b][:3, 3]))
+            path = float(travelled[b] - travelled[a])
+            if path < max(min_path, path_ratio * dist):
+                continue
             view = float(np.degrees(np.arccos(np.clip(P[a][:3, 2] @ P[b][:3, 2], -1.0, 1.0))))
             if dist <= max_distance and view <= max_angle_deg:
                 found.append((dist + 0.01 * view, a))
@@ -131,6 +141,8 @@ def optimise_trajectory(
     max_distance: float = 0.5,
     max_angle_deg: float = 30.0,
     min_gap: int = 30,
+    min_path: float = 1.0,
+    path_ratio: float = 3.0,
     min_inlier_fraction: float = 0.3,
     max_correction: float = 0.3,
     max_correspondence_distance: float = 0.03,
@@ -144,7 +156,8 @@ def optimise_trajectory(
         keyframe_maps: frame index -> :func:`~meshwright.rgbd.odometry.frame_maps` of that
             keyframe (with intensity where there is colour); its keys are the keyframes.
         K: (3, 3) intrinsics of the maps.
-        max_distance, max_angle_deg, min_gap: loop candidates (:func:`loop_candidates`).
+        max_distance, max_angle_deg, min_gap, min_path, path_ratio: loop candidates
+            (:func:`loop_candidates`).
         min_inlier_fraction: overlap a verified loop needs (share of the newer keyframe's
             pixels that found a correspondence).
         max_correction: largest change (metres; degrees = 100 x this) a loop may make to
@@ -174,7 +187,13 @@ def optimise_trajectory(
     if len(keys) < 3:
         return P.copy(), info
     pairs = loop_candidates(
-        P, keys, max_distance=max_distance, max_angle_deg=max_angle_deg, min_gap=min_gap
+        P,
+        keys,
+        max_distance=max_distance,
+        max_angle_deg=max_angle_deg,
+        min_gap=min_gap,
+        min_path=min_path,
+        path_ratio=path_ratio,
     )
     info["candidates"] = len(pairs)
     node = {k: n for n, k in enumerate(keys)}
