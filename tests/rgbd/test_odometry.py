@@ -260,3 +260,34 @@ def test_7scenes_tracking_ate(data_dir, first):
     assert chain < theirs + 0.005, (keyed, chain, theirs)
     if first == 500:
         assert keyed < theirs, (keyed, chain, theirs)
+
+
+@pytest.mark.slow
+def test_7scenes_frame_to_model_ate(data_dir):
+    """40 real frames tracked against the raycast of a TSDF they are fused into (KinectFusion):
+    ATE below a measured bound (2.3 cm measured; Open3D's hybrid odometry chained frame to
+    frame 2.85 cm on the same frames), no failure."""
+    from meshwright.io.rgbd_folder import open_rgbd_folder
+    from meshwright.rgbd.preprocess import prepare_depth
+    from meshwright.rgbd.tsdf import TSDFVolume
+
+    folder = data_dir / "rgbd" / "7scenes_redkitchen_400_599"
+    if not folder.is_dir():
+        pytest.skip("7-Scenes frames not in the data folder")
+    src = open_rgbd_folder(folder, first=100, count=40)
+    K = np.asarray(src.camera.K)
+    truth = np.stack([p.as_matrix() for p in src.poses.poses])
+    volume = TSDFVolume(0.008)
+    poses = [truth[0]]
+    for i in range(len(src)):
+        depth, colour = src.read(i)
+        depth = prepare_depth(depth, min_depth=0.2, max_depth=4.0)
+        if i:
+            model = volume.raycast(K, poses[-1], 640, 480)
+            res = track(depth, colour, K, model)
+            assert res.ok, (i, res.reason)
+            poses.append(poses[-1] @ res.transform)
+        volume.integrate(depth, K, poses[-1], colour)
+    ate = absolute_trajectory_error(np.array(poses), truth)["rmse"]
+    print(f"frames 500-539 frame to model: ATE {ate:.4f} m")
+    assert ate < 0.03
