@@ -74,7 +74,14 @@ class RGBDConfig(BaseModel):
     min_valid_share: float = Field(
         0.02, ge=0, le=1, description="Frames with a smaller share of valid depth are skipped."
     )
-    levels: int = Field(3, ge=1, le=5, description="Tracking pyramid levels.")
+    levels: int = Field(2, ge=1, le=5, description="Tracking pyramid levels.")
+    track_scale: int | None = Field(
+        None,
+        ge=1,
+        le=4,
+        description="Track at 1/N of the frame size, the model raycast at that size too "
+        "(default: 2 for frames at least 480 pixels wide, else 1).",
+    )
     keyframe_every: int = Field(10, ge=1, description="A keyframe every N fused frames.")
     loop_closure: bool = Field(True, description="Loop closure and pose-graph optimisation.")
     max_failed_share: float = Field(
@@ -106,6 +113,12 @@ class RGBDConfig(BaseModel):
     first: int = Field(0, ge=0, description="First frame to use.")
     count: int | None = Field(None, ge=1, description="Number of frames to use (default all).")
     render: bool = Field(True, description="Render the model and the trajectory in the report.")
+
+    def tracking_scale(self, width: int) -> int:
+        """The tracking image is 1/this of a frame ``width`` pixels wide."""
+        if self.track_scale is not None:
+            return int(self.track_scale)
+        return 2 if width >= 480 else 1
 
     def truncation(self) -> float:
         """The truncation distance, m."""

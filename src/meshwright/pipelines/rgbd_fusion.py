@@ -96,6 +96,39 @@ def _prefetch(source: FrameSource, indices: list[int]) -> Iterator[tuple[int, An
             yield i, frame
 
 
+def _scaled_K(K: np.ndarray, s: int) -> np.ndarray:
+    Ks = np.array(K, dtype=np.float64)
+    Ks[0, 0], Ks[1, 1] = K[0, 0] / s, K[1, 1] / s
+    Ks[0, 2], Ks[1, 2] = (K[0, 2] + 0.5) / s - 0.5, (K[1, 2] + 0.5) / s - 0.5
+    return Ks
+
+
+def _half_res(
+    volume: Any,
+    K: np.ndarray,
+    pose: np.ndarray,
+    w: int,
+    h: int,
+    depth: np.ndarray,
+    intensity: np.ndarray | None,
+    config: Any,
+) -> tuple[Any, np.ndarray, np.ndarray | None, np.ndarray]:
+    """Tracking at 1/s of the frame size: the model raycast at that size, the frame's depth
+    (every s-th pixel: no mixing across depth edges) and intensity (area average) with it."""
+    import cv2
+
+    s = int(config.tracking_scale(w))
+    ws, hs = max(w // s, 1), max(h // s, 1)
+    Ks = _scaled_K(K, s)
+    model = volume.raycast(Ks, pose, ws, hs, min_depth=config.min_depth, max_depth=config.max_depth)
+    off = s // 2
+    d = np.ascontiguousarray(depth[off::s, off::s][:hs, :ws])
+    i = None
+    if intensity is not None:
+        i = cv2.resize(intensity[: hs * s, : ws * s], (ws, hs), interpolation=cv2.INTER_AREA)
+    return model, d, i, Ks
+
+
 def _add(timings: dict[str, float], key: str, t0: float) -> float:
     now = time.perf_counter()
     timings[key] = timings.get(key, 0.0) + now - t0
@@ -169,13 +202,18 @@ def track_and_fuse(
             pose = np.eye(4) if initial_pose is None else np.asarray(initial_pose, dtype=float)
             rec.how = "first"
         else:
-            model = volume.raycast(
-                K, prev_pose, w, h, min_depth=config.min_depth, max_depth=config.max_depth
-            )
+            if config.tracking_scale(w) > 1:
+                model, t_depth, t_int, t_K = _half_res(volume, K, prev_pose, w, h, depth,
+                                                      intensity, config)  # fmt: skip
+            else:
+                model = volume.raycast(
+                    K, prev_pose, w, h, min_depth=config.min_depth, max_depth=config.max_depth
+                )
+                t_depth, t_int, t_K = depth, intensity, K
             t0 = _add(timings, "raycast", t0)
             how, result = "model", None
             for attempt, init in (("model", velocity), ("retry", np.eye(4))):
-                result = track_frame(depth, intensity, K, model, init=init, levels=config.levels)
+                result = track_frame(t_depth, t_int, t_K, model, init=init, levels=config.levels)
                 how = attempt
                 if result.ok:
                     break
