@@ -22,11 +22,13 @@ guess. ``TrackResult.ok`` is then False and ``reason`` says why.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import cv2
+import numba
 import numpy as np
 
 from meshwright.core.errors import ValidationError
@@ -44,6 +46,24 @@ __all__ = [
 
 #: depth steps larger than this fraction of the depth are edges (no normal, no averaging)
 _MAX_JUMP = 0.05
+#: kernels on fewer pixels run on one thread: a parallel region costs a thread hand-over,
+#: and on a busy machine (other processes on the cores) each one waits for a time slice
+#: (measured: a 160 x 120 reduction 1.2 ms on one thread, 16 ms on two beside one busy core)
+_SERIAL_BELOW = 50_000
+
+
+@contextmanager
+def _threads_for(pixels: int) -> Iterator[None]:
+    """One numba thread for small kernels, the configured count otherwise."""
+    if pixels >= _SERIAL_BELOW:
+        yield
+        return
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
 
 
 class ModelMaps(Protocol):
@@ -238,8 +258,9 @@ def _pyramid(
     v, n, i = vertex, normal, inten
     for lev in range(levels):
         if lev > 0:
-            v, i = _k.downsample(v, i, _MAX_JUMP)
-            n = _k.normal_map(v, _MAX_JUMP)
+            with _threads_for(v.shape[0] * v.shape[1] // 4):
+                v, i = _k.downsample(v, i, _MAX_JUMP)
+                n = _k.normal_map(v, _MAX_JUMP)
         if intensity is None:
             out.append((v, n, i, i, i, False))
         else:
@@ -400,12 +421,13 @@ def track(
         converged = False
         n_it = its[levels - 1 - lev]
         for k in range(n_it + (1 if lev == 0 else 0)):
-            rows = _k.reduce_hybrid(
-                sv, sn, si, T, tv, tn, ti, tgx, tgy,
-                Kl[0, 0], Kl[1, 1], Kl[0, 2], Kl[1, 2],
-                distance_threshold, cos_thr, geometric_sigma, photometric_sigma,
-                w_geo, w_photo, depth_weight, stride, lev == 0 and (converged or k == n_it),
-            )  # fmt: skip
+            with _threads_for(sv.shape[0] * sv.shape[1] // (stride * stride)):
+                rows = _k.reduce_hybrid(
+                    sv, sn, si, T, tv, tn, ti, tgx, tgy,
+                    Kl[0, 0], Kl[1, 1], Kl[0, 2], Kl[1, 2],
+                    distance_threshold, cos_thr, geometric_sigma, photometric_sigma,
+                    w_geo, w_photo, depth_weight, stride, lev == 0 and (converged or k == n_it),
+                )  # fmt: skip
             acc = rows.sum(axis=0)
             if acc[_k.OFF_STATS + 1] < 6:
                 break
