@@ -225,7 +225,7 @@ def _open3d_hybrid(depths, colours, K):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("first", [400, 500])
+@pytest.mark.parametrize("first", [500])  # 400-439 measured too (below); one window keeps CI short
 def test_7scenes_tracking_ate(data_dir, first):
     """40 real Kinect frames: ATE of frame-to-keyframe tracking below a measured bound (with
     margin), frame-to-frame chaining of :func:`track` near Open3D's hybrid RGB-D odometry

@@ -153,6 +153,7 @@ def _trajectory(poses: dict[int, np.ndarray]) -> Trajectory:
 
 
 def _given_poses(source: FrameSource) -> dict[int, np.ndarray]:
+    """Frame index -> given camera-to-world pose (frames without one are skipped)."""
     if source.poses is None:
         raise ConfigError(
             "fusing at given poses needs poses: give --poses FILE, or a folder with poses "
@@ -160,11 +161,12 @@ def _given_poses(source: FrameSource) -> dict[int, np.ndarray]:
         )
     mats = source.poses.as_matrices()
     ids = np.asarray(source.poses.frame_ids).tolist()
-    if len(mats) != len(source):
+    out = {int(k): mats[j] for j, k in enumerate(ids) if 0 <= int(k) < len(source)}
+    if not out:
         raise ConfigError(
-            f"the trajectory holds {len(mats)} poses but there are {len(source)} frames"
+            f"none of the {len(ids)} given poses belongs to one of the {len(source)} frames"
         )
-    return {k: mats[k] for k in range(len(ids))}
+    return out
 
 
 def _loop_closure(
@@ -404,6 +406,7 @@ def run_rgbd(
         records = fusion.records
         failed = [r for r in records if r.how == "failed"]
         empty = [r for r in records if r.how == "no depth"]
+        unposed = [r for r in records if r.how == "no pose"]
         tracked = [r for r in records if r.how in ("model", "retry", "keyframe")]
         n_loop = len(records)
         metrics: dict[str, Any] = {
@@ -420,6 +423,7 @@ def run_rgbd(
                 "frames_without_depth": len(empty),
                 "failed": [{"frame": r.name, "reason": r.reason} for r in failed],
                 "without_depth": [r.name for r in empty],
+                "without_given_pose": [r.name for r in unposed],
                 "relocalised_on_keyframe": sum(r.how == "keyframe" for r in records),
                 "rmse": {k: quantity(v, "m") for k, v in _stats([r.rmse for r in tracked]).items()},
                 "inlier_fraction": _stats([r.inlier_fraction for r in tracked]),
@@ -459,6 +463,8 @@ def run_rgbd(
             )
         if empty:
             note(f"{len(empty)} frames hold (almost) no depth in range and were skipped")
+        if unposed:
+            note(f"{len(unposed)} frames have no given pose and were skipped")
         run.add_metrics(metrics)
         with status("report"):
             rep.add_report(

@@ -65,7 +65,9 @@ class FrameRecord:
     inlier_fraction: float = float("nan")
     photometric_rmse: float = float("nan")
     iterations: int = 0
-    how: str = ""  # "given" | "first" | "model" | "retry" | "keyframe" | "failed" | "no depth"
+    how: str = (
+        ""  # "given" | "first" | "model" | "retry" | "keyframe" | "failed" | "no depth" | "no pose"
+    )
     reason: str = ""
 
 
@@ -194,7 +196,7 @@ def track_and_fuse(
             continue
         if poses is not None:
             if i not in poses:
-                rec.how, rec.reason = "failed", "no pose"
+                rec.how, rec.reason = "no pose", "the given trajectory has no pose for it"
                 continue
             pose = poses[i]
             rec.how = "given"
