@@ -1,8 +1,9 @@
 """The README's command-line tour, run top to bottom on the real data in ../shared/data.
 
 The tour is the fenced ``bash`` block between ``<!-- tour:start -->`` and ``<!-- tour:end -->``
-in README.md. Every line that starts with ``meshwright`` is run, in order, in one scratch
-folder (later commands read what earlier ones wrote), with ``D`` set to the data folder. A
+in README.md. Every line that starts with ``meshwright`` is run, in order, with ``D`` set to
+the data folder, in one scratch folder per group of sections (later commands read what earlier
+ones of their group wrote; the two groups run as two tests, in parallel under xdist). A
 line may end with a comment ``# exit N ...``; its exit code must be N, every other line's 0.
 Every command runs with ``--quiet``: one that exits 0 must leave stderr empty, one that exits 2
 must print exactly one line, starting with ``error:``, one that exits 3 only ``failed:`` lines.
@@ -25,20 +26,37 @@ ROOT = Path(__file__).resolve().parents[1]
 _EXIT = re.compile(r"#\s*exit\s+(\d+)")
 
 
-def tour_commands(readme: Path = ROOT / "README.md") -> list[tuple[str, int]]:
-    """``(command line, expected exit code)`` for each ``meshwright`` line of the tour."""
+#: Sections of the tour (by their heading comment) that read only each other's outputs, run
+#: as two tests (in parallel under xdist); the lines before the first heading go with "A".
+SECTION_GROUPS = {"point clouds": "B", "surfaces": "B", "RGB-D": "B"}
+
+
+def tour_commands(
+    readme: Path = ROOT / "README.md", *, group: str | None = None
+) -> list[tuple[str, int]]:
+    """``(command line, expected exit code)`` for each ``meshwright`` line of the tour (of the
+    sections of ``group`` "A" or "B" only, when given)."""
     text = readme.read_text(encoding="utf-8")
     match = re.search(r"<!-- tour:start -->\s*```bash\n(.*?)```\s*<!-- tour:end -->", text, re.S)
     assert match, "README.md has no tour block (<!-- tour:start --> ```bash ... ``` -->)"
     commands = []
     pending = ""
+    section_group = "A"
     for raw in match.group(1).splitlines():
         line = pending + raw.strip()
         pending = ""
         if line.endswith("\\"):
             pending = line[:-1] + " "
             continue
+        if line.startswith("#"):
+            heading = line.lstrip("# ")
+            section_group = next(
+                (g for name, g in SECTION_GROUPS.items() if heading.startswith(name)), "A"
+            )
+            continue
         if not line.startswith("meshwright"):
+            continue
+        if group is not None and section_group != group:
             continue
         code = _EXIT.search(line)
         command = line.split(" #", 1)[0].strip()
@@ -84,14 +102,23 @@ def test_the_tour_block_is_well_formed() -> None:
     assert any(code == 2 for _, code in commands), "the tour shows an input error (exit 2)"
 
 
+def test_the_tour_groups_cover_every_line() -> None:
+    a, b = tour_commands(group="A"), tour_commands(group="B")
+    assert len(a) > 10 and len(b) > 10 and a + b != tour_commands()  # interleaved sections
+    assert sorted(a + b) == sorted(tour_commands())
+
+
 @pytest.mark.slow
-def test_readme_tour_runs_with_the_documented_exit_codes(data_dir: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("group", ["A", "B"])
+def test_readme_tour_runs_with_the_documented_exit_codes(
+    data_dir: Path, tmp_path: Path, group: str
+) -> None:
     exe = Path(sys.executable).with_name("meshwright")
     program = str(exe) if exe.exists() else shutil.which("meshwright")
     assert program, "the meshwright entry point is installed"
     env = {**os.environ, "D": str(data_dir), "COLUMNS": "100"}
     failures = []
-    for command, expected in tour_commands():
+    for command, expected in tour_commands(group=group):
         line = shlex.quote(program) + command[len("meshwright") :] + " --quiet"
         res = subprocess.run(  # bash expands $D and globs such as left*.jpg, as for a user
             ["bash", "-c", line],
