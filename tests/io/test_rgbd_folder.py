@@ -31,16 +31,14 @@ REDWOOD = "rgbd/redwood_livingroom1_5frames"
 @pytest.fixture(scope="module")
 def kitchen(data_dir: Path) -> Path:
     path = data_dir / KITCHEN
-    if not path.is_dir():
-        pytest.skip(f"{KITCHEN} not in the data folder")
+    assert path.is_dir(), f"{KITCHEN} not in the data folder"  # part of ../shared/data
     return path
 
 
 @pytest.fixture(scope="module")
 def redwood(data_dir: Path) -> Path:
     path = data_dir / REDWOOD
-    if not path.is_dir():
-        pytest.skip(f"{REDWOOD} not in the data folder")
+    assert path.is_dir(), f"{REDWOOD} not in the data folder"  # part of ../shared/data
     return path
 
 

@@ -235,8 +235,7 @@ def test_7scenes_tracking_ate(data_dir, first):
     from meshwright.rgbd.preprocess import prepare_depth
 
     folder = data_dir / "rgbd" / "7scenes_redkitchen_400_599"
-    if not folder.is_dir():
-        pytest.skip("7-Scenes frames not in the data folder")
+    assert folder.is_dir(), "7-Scenes frames not in the data folder"  # part of ../shared/data
     src = open_rgbd_folder(folder, first=first - 400, count=40)
     K = np.asarray(src.camera.K)
     truth = np.stack([p.as_matrix() for p in src.poses.poses])
@@ -272,8 +271,7 @@ def test_7scenes_frame_to_model_ate(data_dir):
     from meshwright.rgbd.tsdf import TSDFVolume
 
     folder = data_dir / "rgbd" / "7scenes_redkitchen_400_599"
-    if not folder.is_dir():
-        pytest.skip("7-Scenes frames not in the data folder")
+    assert folder.is_dir(), "7-Scenes frames not in the data folder"  # part of ../shared/data
     src = open_rgbd_folder(folder, first=100, count=40)
     K = np.asarray(src.camera.K)
     truth = np.stack([p.as_matrix() for p in src.poses.poses])

@@ -159,8 +159,9 @@ def test_bilateral_makes_real_frames_agree(data_dir: Path) -> None:
     from meshwright.io.rgbd_folder import open_rgbd_folder
 
     folder = data_dir / "rgbd/redwood_livingroom1_5frames"
-    if not folder.is_dir():
-        pytest.skip("redwood_livingroom1_5frames not in the data folder")
+    assert folder.is_dir(), (
+        "redwood_livingroom1_5frames not in the data folder"
+    )  # part of ../shared/data
     source = open_rgbd_folder(folder)
     for a, b in ((0, 1), (3, 4)):
         raw = _reprojection_gap(source, a, b, 0.0)

@@ -200,8 +200,7 @@ def _seven_scenes(data_dir: Path, n: int):  # type: ignore[no-untyped-def]
     import cv2
 
     seq = data_dir / "rgbd" / "7scenes_redkitchen_400_599"
-    if not seq.is_dir():
-        pytest.skip("7-Scenes frames not found")
+    assert seq.is_dir(), "7-Scenes frames not found"  # part of ../shared/data
     frames = []
     for path in sorted(seq.glob("frame-*.depth.png"))[:n]:
         stem = path.name[: -len(".depth.png")]
