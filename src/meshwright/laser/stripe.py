@@ -118,13 +118,22 @@ def _check_image(image: Any, name: str) -> np.ndarray:
 
 
 def _channel(a: np.ndarray, name: str) -> np.ndarray:
-    """One channel of an RGB(A) or grey image, as float32."""
+    """One channel of an RGB(A) or grey image: uint8 kept (fast OpenCV paths), else float32."""
+    if a.dtype != np.uint8:
+        a = a.astype(np.float32)
     if a.ndim == 2:
-        return a.astype(np.float32)
+        return a
     if name == "grey":
-        rgb = a[:, :, :3].astype(np.float32)
-        return np.asarray(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
-    return a[:, :, _CHANNELS.index(name)].astype(np.float32)
+        return np.asarray(cv2.cvtColor(np.ascontiguousarray(a[:, :, :3]), cv2.COLOR_RGB2GRAY))
+    return np.ascontiguousarray(a[:, :, _CHANNELS.index(name)])
+
+
+def _signal(a: np.ndarray, name: str, bg: np.ndarray | None) -> np.ndarray:
+    """The channel, minus the background's (float32 then)."""
+    s = _channel(a, name)
+    if bg is None:
+        return s
+    return s.astype(np.float32) - _channel(bg, name).astype(np.float32)
 
 
 def _tophat(s: np.ndarray, length: int) -> np.ndarray:
@@ -135,19 +144,29 @@ def _tophat(s: np.ndarray, length: int) -> np.ndarray:
 
 def _noise(t: np.ndarray, floor: float) -> float:
     """Robust noise of ``t`` from second differences along axis 1 (along the line)."""
-    sub = t[:: max(1, t.shape[0] // 256)]
+    sub = t[:: max(1, t.shape[0] // 64)]
     d2 = sub[:, 2:] - 2.0 * sub[:, 1:-1] + sub[:, :-2]
     return max(float(1.4826 * np.median(np.abs(d2)) / np.sqrt(6.0)), floor)
 
 
-def _peak_score(t: np.ndarray, noise: float) -> float:
-    """How strongly the profiles (columns) of ``t`` show one narrow peak each."""
-    top = t.max(axis=0)
-    return float(np.mean(np.sort(top)[len(top) // 2 :])) / noise
+def _peak_score(t: np.ndarray, length: int, k: int = 1) -> float:
+    """How strongly the profiles (columns) of ``t`` show ``k`` narrow peaks each: the weakest
+    of the ``k`` strongest separated peaks' lead over the next peak (beyond ``length`` px of
+    them), the upper half of the profiles averaged (a line need not cross every profile)."""
+    rows = np.arange(t.shape[0])[:, None]
+    cols = np.arange(t.shape[1])
+    rest = t.copy()
+    weakest = np.full(t.shape[1], np.inf, np.float32)
+    for _ in range(k):  # k passes over the image, not a pixel loop
+        first = rest.argmax(axis=0)
+        weakest = np.minimum(weakest, rest[first, cols])
+        rest[np.abs(rows - first[None, :]) <= length] = 0
+    lead = np.sort(weakest - rest.max(axis=0))
+    return float(np.mean(lead[len(lead) // 2 :]))
 
 
 def _choose(
-    a: np.ndarray, channel: str, direction: str, max_width: float, bg: np.ndarray | None
+    a: np.ndarray, channel: str, direction: str, max_width: float, bg: np.ndarray | None, k: int
 ) -> tuple[str, str]:
     """Pick channel and direction on a downsampled copy (strongest narrow peaks)."""
     names = [channel] if channel != "auto" else (["grey"] if a.ndim == 2 else list(_CHANNELS))
@@ -157,15 +176,15 @@ def _choose(
     f = max(1, min(a.shape[:2]) // 240)
     best, choice = -np.inf, (names[0], dirs[0])
     length = 2 * int(np.ceil(3.0 * max_width / f)) + 3
+    size = (a.shape[1] // f, a.shape[0] // f)
+    a_small = cv2.resize(a, size, interpolation=cv2.INTER_AREA)
+    bg_small = None if bg is None else cv2.resize(bg, size, interpolation=cv2.INTER_AREA)
     for name in names:
-        s = _channel(a, name)
-        if bg is not None:
-            s = s - _channel(bg, name)
-        small = cv2.resize(s, (s.shape[1] // f, s.shape[0] // f), interpolation=cv2.INTER_AREA)
+        small = _signal(a_small, name, bg_small).astype(np.float32)
         for d in dirs:
             p = small if d == "columns" else np.ascontiguousarray(small.T)
             t = _tophat(p, length)
-            score = _peak_score(t, _noise(t, 0.05))
+            score = _peak_score(t, length, k)
             if score > best:
                 best, choice = score, (name, d)
     return choice
@@ -269,14 +288,12 @@ def extract_stripes(
     for nm, v in (("min_snr", min_snr), ("max_width", max_width)):
         if not np.isfinite(v) or v <= 0:
             raise ValidationError(f"`{nm}` must be a positive number, got {v!r}")
-    name, dirn = _choose(a, str(channel), str(direction), float(max_width), bg)
-    s = _channel(a, name)
-    if bg is not None:
-        s = s - _channel(bg, name)
+    name, dirn = _choose(a, str(channel), str(direction), float(max_width), bg, int(max_stripes))
+    s = _signal(a, name, bg)
     if dirn == "rows":
         s = np.ascontiguousarray(s.T)
     h, w = s.shape
-    t = _tophat(s, 2 * int(np.ceil(3.0 * max_width)) + 1)
+    t = _tophat(s, 2 * int(np.ceil(3.0 * max_width)) + 1).astype(np.float32)
     floor = 0.3 if a.dtype.kind in "ui" else 1e-6 * max(float(np.abs(s).max()), 1e-12)
     noise = _noise(t, floor)
     # Detection on a lightly smoothed copy (saturated plateaus, noise), centres on ``t``.
