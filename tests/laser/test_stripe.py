@@ -186,3 +186,28 @@ def test_real_red_line_on_circle_grid(data_dir: Path) -> None:
         assert _smooth_share(sp) > 0.8
         # The same pose without the laser, minus itself: nothing at all on the board.
         assert len(extract_stripes(bg, background=bg)) == 0
+
+
+@pytest.fixture(scope="module")
+def sphere_scan():
+    from meshwright.synth import laser_scan, laser_sensor, sphere_scene
+
+    sensor = laser_sensor(width=480, height=360, fx=1050.0)
+    return laser_scan(sphere_scene(), sensor, n_images=5, noise=2.0, seed=0)
+
+
+@pytest.mark.parametrize("method", ["gaussian", "centroid", "steger"])
+def test_synthetic_scan_against_projected_truth(sphere_scan, method: str) -> None:
+    """Stripe images of a sphere (synth.laser): centres against the exact stripe pixels."""
+    errs = []
+    for k in (1, 2, 3):
+        sp = extract_stripes(sphere_scan.images[k], method=method)
+        assert sp.direction == "rows"
+        p = sphere_scan.pixels[k][np.argsort(sphere_scan.pixels[k][:, 1])]
+        u, v = sp.uv.T
+        inside = (v > p[0, 1]) & (v < p[-1, 1])
+        assert inside.sum() > 80
+        errs.append(u[inside] - np.interp(v[inside], p[:, 1], p[:, 0]))
+    e = np.abs(np.concatenate(errs))
+    assert np.median(e) < 0.05, np.median(e)
+    assert np.percentile(e, 90) < 0.15, np.percentile(e, 90)
