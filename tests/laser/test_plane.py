@@ -107,3 +107,21 @@ def test_collinear_points_undetermined() -> None:
         fit_laser_plane([X[::2], X[1::2]])
     with pytest.raises(DegenerateGeometryError, match="usable view"):
         fit_laser_plane([X])
+
+
+def test_view_without_a_board_is_reported() -> None:
+    cam, n, d = sensor()
+    poses = board_poses(3)
+    stripes = [stripe_on_board(cam, n, d, p)[0] for p in poses]
+    blank = np.full((cam.height, cam.width), 128, np.uint8)
+    fit = calibrate_laser_plane(
+        None,
+        cam,
+        BOARD,
+        poses=[poses[0], poses[1], None],
+        board_images=[blank] * 3,
+        stripes=stripes,
+    )
+    assert fit.n_views == 2 and not fit.views[2].used
+    assert fit.views[2].reason == "board not found: chessboard 9x6 (inner corners) not found"
+    assert angle_deg(fit.normal, n) < 1e-6
