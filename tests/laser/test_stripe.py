@@ -211,3 +211,22 @@ def test_synthetic_scan_against_projected_truth(sphere_scan, method: str) -> Non
     e = np.abs(np.concatenate(errs))
     assert np.median(e) < 0.05, np.median(e)
     assert np.percentile(e, 90) < 0.15, np.percentile(e, 90)
+
+
+@pytest.mark.slow
+def test_real_red_line_without_background_follows_the_colour(data_dir: Path) -> None:
+    """No background frame: the red laser found by its colour, its centres where the
+    background-subtracted extraction puts them (median over the 12 poses)."""
+    root = data_dir / "laser" / "line_laser_plane_calib"
+    agree = []
+    for k in range(12):
+        img = _read(root / "light_picture" / f"light{k}.jpg")
+        bg = _read(root / "calib_picture" / f"calib{k}.jpg")
+        a = extract_stripes(img, method="steger")
+        b = extract_stripes(img, background=bg, method="steger")
+        assert a.direction == "columns"
+        pos = np.full(img.shape[1] + 1, np.nan)
+        pos[np.round(b.uv[:, 0]).astype(int)] = b.uv[:, 1]
+        d = np.abs(a.uv[:, 1] - pos[np.round(a.uv[:, 0]).astype(int)])
+        agree.append(np.mean(d[np.isfinite(d)] < 1.0))
+    assert np.median(agree) > 0.8, agree

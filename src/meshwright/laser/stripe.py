@@ -165,29 +165,84 @@ def _peak_score(t: np.ndarray, length: int, k: int = 1) -> float:
     return float(np.mean(lead[len(lead) // 2 :]))
 
 
+def _excess(a: np.ndarray, name: str) -> np.ndarray:
+    """How much a colour exceeds the other two (float32, >= 0): a coloured laser's halo, zero
+    on white, grey and black surfaces."""
+    rgb = a[:, :, :3].astype(np.float32)
+    i = _CHANNELS.index(name)
+    others = np.maximum(rgb[:, :, (i + 1) % 3], rgb[:, :, (i + 2) % 3])
+    return np.maximum(rgb[:, :, i] - others, 0.0)
+
+
 def _choose(
-    a: np.ndarray, channel: str, direction: str, max_width: float, bg: np.ndarray | None, k: int
-) -> tuple[str, str]:
-    """Pick channel and direction on a downsampled copy (strongest narrow peaks)."""
+    a: np.ndarray,
+    channel: str,
+    direction: str,
+    max_width: float,
+    bg: np.ndarray | None,
+    k: int,
+    guide: bool,
+) -> tuple[str, str, str | None]:
+    """Pick channel, direction and the laser colour (or None) on a downsampled copy: the
+    candidates whose profiles show the strongest narrow peaks (lead over the next peak)."""
     names = [channel] if channel != "auto" else (["grey"] if a.ndim == 2 else list(_CHANNELS))
     dirs = [direction] if direction != "auto" else ["columns", "rows"]
-    if len(names) == 1 and len(dirs) == 1:
-        return names[0], dirs[0]
+    colours = ["red", "green", "blue"] if guide and a.ndim == 3 and bg is None else []
+    if len(names) == 1 and len(dirs) == 1 and not colours:
+        return names[0], dirs[0], None
     f = max(1, min(a.shape[:2]) // 240)
-    best, choice = -np.inf, (names[0], dirs[0])
     length = 2 * int(np.ceil(3.0 * max_width / f)) + 3
     size = (a.shape[1] // f, a.shape[0] // f)
     a_small = cv2.resize(a, size, interpolation=cv2.INTER_AREA)
     bg_small = None if bg is None else cv2.resize(bg, size, interpolation=cv2.INTER_AREA)
-    for name in names:
-        small = _signal(a_small, name, bg_small).astype(np.float32)
-        for d in dirs:
-            p = small if d == "columns" else np.ascontiguousarray(small.T)
-            t = _tophat(p, length)
-            score = _peak_score(t, length, k)
-            if score > best:
-                best, choice = score, (name, d)
-    return choice
+
+    def scores(signals: dict[str, np.ndarray]) -> dict[tuple[str, str], float]:
+        out = {}
+        for nm, small in signals.items():
+            for d in dirs:
+                p = small if d == "columns" else np.ascontiguousarray(small.T)
+                out[nm, d] = _peak_score(_tophat(p, length), length, k)
+        return out
+
+    plain = scores({nm: _signal(a_small, nm, bg_small).astype(np.float32) for nm in names})
+    (name, dirn), _ = max(plain.items(), key=lambda kv: kv[1])
+    if not colours:
+        return name, dirn, None
+    tinted = scores({c: _excess(a_small, c) for c in colours})
+    (colour, cdir), cbest = max(tinted.items(), key=lambda kv: kv[1])
+    if cbest < 4.0:  # no coloured line (digital numbers of lead)
+        return name, dirn, None
+    # The laser's colour sets the direction; the channel with the strongest peaks across it
+    # gives the centres.
+    name = max((nm for nm in names), key=lambda nm: plain[nm, cdir])
+    return name, cdir, colour
+
+
+def _guided(
+    ts: np.ndarray, a: np.ndarray, colour: str, dirn: str, max_width: float, min_snr: float, k: int
+) -> np.ndarray:
+    """``ts`` kept only within ``2 max_width`` of the coloured line's peaks (per profile)."""
+    e = _excess(a, colour)
+    if dirn == "rows":
+        e = np.ascontiguousarray(e.T)
+    half = int(np.ceil(max_width))
+    e = np.asarray(cv2.GaussianBlur(e, (1, 2 * half + 1), 0, sigmaY=0.5 * max_width))
+    g = _tophat(e, 2 * int(np.ceil(3.0 * max_width)) + 1)
+    h, w = g.shape
+    noise = _noise(g, 0.3)
+    if k == 1:
+        rows = np.argmax(g, axis=0)[None, :]
+    else:
+        dil = cv2.dilate(g, np.ones((6 * half + 1, 1), np.uint8))
+        rows = np.argpartition(-np.where(g >= dil, g, 0.0), k - 1, axis=0)[:k]
+    cols = np.broadcast_to(np.arange(w), rows.shape)
+    val = g[rows, cols]
+    top = g.max(axis=0)
+    ok = val >= max(min_snr * noise, 0.2 * float(np.percentile(top, 90)))
+    mark = np.zeros((h, w), np.uint8)
+    mark[rows[ok], cols[ok]] = 1
+    band = cv2.dilate(mark, np.ones((4 * half + 1, 1), np.uint8))
+    return np.where(band > 0, ts, 0.0).astype(np.float32)
 
 
 def _continuous(col: np.ndarray, across: np.ndarray, n_profiles: int, reach: int = 4) -> np.ndarray:
@@ -246,6 +301,7 @@ def extract_stripes(
     direction: Direction = "auto",
     min_separation: float | None = None,
     steger_sigma: float | None = None,
+    colour_guide: bool = True,
 ) -> StripePoints:
     """Subpixel laser stripe centres of ``image``.
 
@@ -265,6 +321,10 @@ def extract_stripes(
         min_separation: smallest distance between two stripes in a profile, pixels (default
             ``3 * max_width``).
         steger_sigma: smoothing of Steger's derivatives, pixels (default the stripe width).
+        colour_guide: with ``channel="auto"``, a colour image and no background, look for
+            the line where one colour exceeds the others (a coloured laser on neutral
+            surfaces) and take the centres within ``2 max_width`` of it; ignored when no
+            coloured line is found.
 
     Returns:
         :class:`StripePoints` ordered by stripe, then along the line.
@@ -288,7 +348,9 @@ def extract_stripes(
     for nm, v in (("min_snr", min_snr), ("max_width", max_width)):
         if not np.isfinite(v) or v <= 0:
             raise ValidationError(f"`{nm}` must be a positive number, got {v!r}")
-    name, dirn = _choose(a, str(channel), str(direction), float(max_width), bg, int(max_stripes))
+    name, dirn, colour = _choose(
+        a, str(channel), str(direction), float(max_width), bg, int(max_stripes), colour_guide
+    )
     s = _signal(a, name, bg)
     if dirn == "rows":
         s = np.ascontiguousarray(s.T)
@@ -298,6 +360,8 @@ def extract_stripes(
     noise = _noise(t, floor)
     # Detection on a lightly smoothed copy (saturated plateaus, noise), centres on ``t``.
     ts = np.asarray(cv2.GaussianBlur(t, (1, 5), 0, sigmaY=1.0))
+    if colour is not None:
+        ts = _guided(ts, a, colour, dirn, max_width, min_snr, int(max_stripes))
     k = int(max_stripes)
     if k == 1:
         row = np.argmax(ts, axis=0)[None, :]
