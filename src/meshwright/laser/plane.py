@@ -27,8 +27,9 @@ refitted; dropped views stay in ``views`` with the reason.
 Stripe centres on a printed board: a laser line bright enough to saturate the sensor has a white
 core (all channels near 255) on the white board, so a "redness" signal such as
 ``R - (G + B) / 2`` peaks at the line's two edges, several pixels apart, and a per-column peak
-or centroid jumps between them. On the 12 real circle-grid poses this put 8 views' points about
-3.7 mm off the plane of the other 4; with the line-free image of each pose subtracted (all
+or centroid jumps between them. On the 12 real circle-grid poses of the test data a per-column
+redness centroid put the views' points between -2.5 and +0.7 mm (mean) off the published
+plane, with median offsets up to 3.4 mm; with the line-free image of each pose subtracted (all
 channels, ``background``) the 12 views agree to 0.1 mm (mean offset per view).
 
 Hand-written: the view bookkeeping and the covariance mapping (numpy); detection and PnP are
