@@ -133,7 +133,9 @@ def test_triangulated_points_against_board_planes_and_their_points(folder: Path,
         z.append(dist[on_board] / sd[on_board])
         sigmas.append(pc.attributes["sigma"])
     zz = np.concatenate(z)
-    # normalised distances ~1 (measured: std 0.98 with an assumed 0.3 px stripe sigma)
+    # normalised distances ~1 (measured: std 0.91, mean -0.05 with an assumed 0.3 px stripe
+    # sigma; the pixels are those of the calibration, so this checks the noise model, not an
+    # independent scan)
     assert 0.6 < np.std(zz) < 1.4 and abs(np.mean(zz)) < 0.4
     assert 0.2 < np.median(np.concatenate(sigmas)) < 2.0  # mm: grazing rays (~81 deg)
     theirs = np.loadtxt(folder / "pointcloud.txt")
