@@ -143,6 +143,36 @@ def test_triangulated_points_against_board_planes_and_their_points(folder: Path,
     assert np.sqrt(np.mean(r**2)) < 1.0  # 0.49 mm RMS, 0.32 mm mean (0.24 on their plane)
 
 
+def test_leave_one_pose_out(folder: Path, fitted) -> None:  # type: ignore[no-untyped-def]
+    """The plane from 11 poses triangulates the 12th pose's stripe onto that pose's board plane
+    (an independent surface) within the predicted precision (view-clustered plane covariance)."""
+    cam, _, stripes = fitted
+    calib, _ = paths(folder)
+    poses = [board_pose(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), cam, BOARD)[0] for p in calib]
+    assert all(p is not None for p in poses)
+    z, means = [], []
+    for k in range(12):
+        rest = [i for i in range(12) if i != k]
+        plane = calibrate_laser_plane(
+            None, cam, BOARD, poses=[poses[i] for i in rest], stripes=[stripes[i] for i in rest]
+        )
+        pose = poses[k]
+        assert pose is not None
+        pc = triangulate_stripes(stripes[k], cam, plane, plane_covariance="views")
+        nb = pose.R[:, 2]
+        dist = pc.points @ nb - float(nb @ pose.t)
+        sd = np.sqrt(np.einsum("i,kij,j->k", nb, pc.attributes["covariance"], nb))
+        xb = (pc.points - pose.t) @ pose.R
+        ok = np.all((xb[:, :2] > -18) & (xb[:, :2] < 243), axis=1) & (np.abs(dist) < 5 * sd)
+        assert ok.sum() > 500
+        z.append(dist[ok] / sd[ok])
+        means.append(float(np.mean(dist[ok])))
+    # measured: per-pose mean offsets within 0.46 mm, normalised std 0.92, mean -0.04
+    assert max(abs(m) for m in means) < 0.8
+    zz = np.concatenate(z)
+    assert 0.6 < np.std(zz) < 1.4 and abs(np.mean(zz)) < 0.3
+
+
 def test_plane_from_a_camera_calibrated_here(folder: Path) -> None:
     calib, light = paths(folder)
     res = calibrate_camera([str(p) for p in calib], pattern=(7, 7), square=37.5, board="circles")
