@@ -166,12 +166,13 @@ def _peak_score(t: np.ndarray, length: int, k: int = 1) -> float:
 
 
 def _excess(a: np.ndarray, name: str) -> np.ndarray:
-    """How much a colour exceeds the other two (float32, >= 0): a coloured laser's halo, zero
-    on white, grey and black surfaces."""
-    rgb = a[:, :, :3].astype(np.float32)
+    """How much a colour exceeds the other two (>= 0; uint8 kept): a coloured laser's halo,
+    zero on white, grey and black surfaces."""
     i = _CHANNELS.index(name)
-    others = np.maximum(rgb[:, :, (i + 1) % 3], rgb[:, :, (i + 2) % 3])
-    return np.maximum(rgb[:, :, i] - others, 0.0)
+    chans = [np.ascontiguousarray(a[:, :, j]) for j in (i, (i + 1) % 3, (i + 2) % 3)]
+    if a.dtype != np.uint8:
+        chans = [c.astype(np.float32) for c in chans]
+    return np.asarray(cv2.subtract(chans[0], cv2.max(chans[1], chans[2])).clip(0))
 
 
 def _choose(
@@ -187,7 +188,8 @@ def _choose(
     candidates whose profiles show the strongest narrow peaks (lead over the next peak)."""
     names = [channel] if channel != "auto" else (["grey"] if a.ndim == 2 else list(_CHANNELS))
     dirs = [direction] if direction != "auto" else ["columns", "rows"]
-    colours = ["red", "green", "blue"] if guide and a.ndim == 3 and bg is None else []
+    auto = channel == "auto" and guide and a.ndim == 3 and bg is None
+    colours = ["red", "green", "blue"] if auto else []
     if len(names) == 1 and len(dirs) == 1 and not colours:
         return names[0], dirs[0], None
     f = max(1, min(a.shape[:2]) // 240)
@@ -196,26 +198,26 @@ def _choose(
     a_small = cv2.resize(a, size, interpolation=cv2.INTER_AREA)
     bg_small = None if bg is None else cv2.resize(bg, size, interpolation=cv2.INTER_AREA)
 
-    def scores(signals: dict[str, np.ndarray]) -> dict[tuple[str, str], float]:
+    def scores(signals: dict[str, np.ndarray], ds: list[str]) -> dict[tuple[str, str], float]:
         out = {}
         for nm, small in signals.items():
-            for d in dirs:
+            for d in ds:
                 p = small if d == "columns" else np.ascontiguousarray(small.T)
                 out[nm, d] = _peak_score(_tophat(p, length), length, k)
         return out
 
-    plain = scores({nm: _signal(a_small, nm, bg_small).astype(np.float32) for nm in names})
+    colour = None
+    if colours:
+        tinted = scores({c: _excess(a_small, c).astype(np.float32) for c in colours}, dirs)
+        (c_best, c_dir), c_score = max(tinted.items(), key=lambda kv: kv[1])
+        if c_score >= 4.0:  # a coloured line (digital numbers of lead); else none
+            # The laser's colour sets the direction; the channel with the strongest peaks
+            # across it gives the centres.
+            colour, dirs = c_best, [c_dir]
+    signals = {nm: _signal(a_small, nm, bg_small).astype(np.float32) for nm in names}
+    plain = scores(signals, dirs)
     (name, dirn), _ = max(plain.items(), key=lambda kv: kv[1])
-    if not colours:
-        return name, dirn, None
-    tinted = scores({c: _excess(a_small, c) for c in colours})
-    (colour, cdir), cbest = max(tinted.items(), key=lambda kv: kv[1])
-    if cbest < 4.0:  # no coloured line (digital numbers of lead)
-        return name, dirn, None
-    # The laser's colour sets the direction; the channel with the strongest peaks across it
-    # gives the centres.
-    name = max((nm for nm in names), key=lambda nm: plain[nm, cdir])
-    return name, cdir, colour
+    return name, dirn, colour
 
 
 def _guided(
@@ -227,7 +229,7 @@ def _guided(
         e = np.ascontiguousarray(e.T)
     half = int(np.ceil(max_width))
     e = np.asarray(cv2.GaussianBlur(e, (1, 2 * half + 1), 0, sigmaY=0.5 * max_width))
-    g = _tophat(e, 2 * int(np.ceil(3.0 * max_width)) + 1)
+    g = _tophat(e, 2 * int(np.ceil(3.0 * max_width)) + 1).astype(np.float32)
     h, w = g.shape
     noise = _noise(g, 0.3)
     if k == 1:
