@@ -9,13 +9,16 @@ import cv2
 import numpy as np
 import pytest
 
+from meshwright.core.camera import Camera
 from meshwright.core.errors import DegenerateGeometryError, ValidationError
 from meshwright.core.transform import RigidTransform
 from meshwright.laser.motion import (
     assemble,
+    calibrate_turntable,
     fit_turntable,
     linear_transforms,
     marker_poses,
+    table_poses,
     turntable_transforms,
 )
 
@@ -83,6 +86,9 @@ def test_fit_recovers_a_known_axis_and_angle() -> None:
     assert abs(fit.angle_per_step_deg - 1.125) < 0.002
     assert fit.tilt_deg < 0.5
     assert all(abs(r - 100.0) < 0.5 for r in fit.radii.values())
+    circ = fit_turntable(_table_poses(steps, 1.125, 0.3, 0.3), steps, method="circles")
+    assert math.degrees(math.acos(min(1.0, float(circ.axis_dir @ AXIS_DIR)))) < 0.2
+    assert fit.closure_rms < 1.0
     # the other estimate agrees; a reversed step order flips the axis, not the angle sign
     rot = fit_turntable(_table_poses(steps, 1.125), steps, method="rotations")
     assert math.degrees(math.acos(min(1.0, float(rot.axis_dir @ AXIS_DIR)))) < 0.01
@@ -116,6 +122,50 @@ def test_bad_input() -> None:
         fit_turntable(_table_poses([0, 1, 2], 1.125), method="mean")
 
 
+def _render_table(camera: Camera, axis: np.ndarray, centre: np.ndarray, deg: float) -> np.ndarray:
+    """A white image with the 4 ArUco markers (DICT_4X4_50, 40 wide) of a table turned by deg."""
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    img = np.full((camera.height, camera.width), 255, np.uint8)
+    x = np.cross(axis, [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    base = _rot(axis, deg) @ np.stack([x, np.cross(axis, x), axis], axis=1)
+    h = 20.0
+    for mid, (mx, my) in zip((5, 18, 27, 42), ((80, 0), (0, 80), (-80, 0), (0, -80)), strict=True):
+        corners = np.array([[mx - h, my + h, 0], [mx + h, my + h, 0], [mx + h, my - h, 0]])
+        corners = np.vstack([corners, [mx - h, my - h, 0]])
+        px = camera.project(corners @ base.T + centre).astype(np.float32)
+        mk = cv2.aruco.generateImageMarker(d, mid, 120)
+        src = np.array([[-0.5, -0.5], [119.5, -0.5], [119.5, 119.5], [-0.5, 119.5]], np.float32)
+        H = cv2.getPerspectiveTransform(src, px)
+        size = (camera.width, camera.height)
+        warped = cv2.warpPerspective(mk, H, size, flags=cv2.INTER_AREA, borderValue=255)
+        mask = cv2.warpPerspective(np.full_like(mk, 255), H, size, borderValue=0) > 127
+        img[mask] = warped[mask]
+    return cv2.GaussianBlur(img, (3, 3), 0.6)
+
+
+def test_calibrate_turntable_from_rendered_markers() -> None:
+    camera = Camera(640, 480, np.array([[620.0, 0, 320], [0, 620, 240], [0, 0, 1]]))
+    axis = np.array([0.02, -0.8, -0.6]) / np.linalg.norm([0.02, -0.8, -0.6])
+    centre = np.array([10.0, 40.0, 450.0])
+    steps = np.arange(0, 320, 16)
+    images = [_render_table(camera, axis, centre, s * 1.125) for s in steps]
+    assert len(marker_poses(images[:1], camera, 40.0)[0]) == 4
+    board = table_poses(images, camera, 40.0)
+    assert sum(1 for f in board if f) == steps.size
+    fit = calibrate_turntable(images, camera, marker_length=40.0, steps=steps)
+    assert math.degrees(math.acos(min(1.0, float(fit.axis_dir @ axis)))) < 0.5
+    # the point lies on the axis in the markers' plane, up to the scale of the marker
+    # corners: ArUco's corners of these small rendered markers sit about 1 % inside, which
+    # puts everything about 1 % farther (the axis point 4.6 mm at 450 mm)
+    scale = np.linalg.norm(fit.axis_point) / np.linalg.norm(centre)
+    assert 1.0 <= scale < 1.015
+    off = fit.axis_point / scale - centre
+    assert np.linalg.norm(off) < 0.5
+    assert fit.radii[0] / scale == pytest.approx(80.0, abs=0.3)
+    assert fit.angle_per_step_deg == pytest.approx(1.125, rel=0.002)
+
+
 @pytest.fixture(scope="module")
 def real(data_dir):
     from meshwright.calib.mono import calibrate_camera
@@ -129,29 +179,34 @@ def real(data_dir):
         key=lambda p: int(re.findall(r"(\d+)", p.stem)[0]),
     )
     steps = np.array([int(re.findall(r"(\d+)", p.stem)[0]) for p in frames])
-    poses = marker_poses(frames, cam, 40.0, "auto")
+    single = marker_poses(frames, cam, 40.0, "auto")
+    board = table_poses(frames, cam, 40.0, "DICT_4X4_50")
     table = marker_poses(sorted((root / "table_pose").glob("*.jpg")), cam, 40.0, "DICT_4X4_50")
-    return poses, steps, table
+    return single, board, steps, table
 
 
 @pytest.mark.slow
-def test_real_turntable(real) -> None:
-    poses, steps, table = real
+@pytest.mark.parametrize("which", ["single", "board"])
+def test_real_turntable(real, which) -> None:
+    single, board, steps, table = real
+    poses = single if which == "single" else board
     fit = fit_turntable(poses, steps)
     # the per-step angle against the nominal 1.125 deg (320 steps = 360 deg)
-    assert abs(fit.angle_per_step_deg - 1.125) < 0.02 * 1.125
-    assert fit.residual_rms_deg < 1.5
-    # the axis is about perpendicular to the table plane
-    assert fit.tilt_deg < 5.0
-    # stable across subsets of the frames (every other frame, each half of the turn)
-    subsets = [slice(0, None, 2), slice(1, None, 2)]
-    fits = [fit_turntable(poses[s], steps[s]) for s in subsets]
-    for f in fits:
-        assert math.degrees(math.acos(min(1.0, float(f.axis_dir @ fit.axis_dir)))) < 2.0
+    assert abs(fit.angle_per_step_deg - 1.125) < 0.01 * 1.125
+    assert fit.residual_rms_deg < 1.0
+    # the axis is about perpendicular to the table plane (the markers' plane)
+    assert fit.tilt_deg < 2.0
+    # both axis estimates agree within a few degrees
+    assert fit.axis_dir_circles is not None
+    assert math.degrees(math.acos(float(fit.axis_dir_circles @ fit.axis_dir))) < 4.0
+    # stable across subsets of the frames (every other frame)
+    for s in (slice(0, None, 2), slice(1, None, 2)):
+        f = fit_turntable(poses[s], steps[s])
+        assert math.degrees(math.acos(min(1.0, float(f.axis_dir @ fit.axis_dir)))) < 1.0
         off = f.axis_point - fit.axis_point
         off -= (off @ fit.axis_dir) * fit.axis_dir
-        assert np.linalg.norm(off) < 5.0
-        assert abs(f.angle_per_step_deg - fit.angle_per_step_deg) < 0.01
+        assert np.linalg.norm(off) < 2.0
+        assert abs(f.angle_per_step_deg - fit.angle_per_step_deg) < 0.005
     # the two table pose frames show the same table angle: no axis from them
     with pytest.raises(DegenerateGeometryError, match="all poses are the same"):
         fit_turntable(table)

@@ -8,11 +8,16 @@ Turntable calibration from ArUco markers on the table top (OpenCV ``cv2.aruco`` 
 ``cv2.solvePnP`` with ``SOLVEPNP_IPPE_SQUARE`` gives each marker's pose on undistorted pixels of
 :class:`meshwright.core.Camera`). What is ours:
 
-- the axis direction, two estimates: ``"circles"`` (default) the normal of the planes in which
-  the marker centres travel (smallest eigenvector of the pooled, per-marker centred scatter of
-  the centres), ``"rotations"`` the angle-weighted average of the axes of the relative rotations
-  between the poses of each marker; both are reported, the sign is set so that the table turns
-  by positive angles (right-handed about the axis) as the step number grows;
+- the table pose per frame, two ways: each marker alone (:func:`marker_poses`), or all markers
+  as one rigid board whose layout is learned from the frames (:func:`table_poses`, default of
+  :func:`calibrate_turntable`: on the real turntable it halves the centre-circle RMS);
+- the axis direction, two estimates: ``"rotations"`` (default) the angle-weighted average of
+  the axes of the relative rotations between the poses of each marker, ``"circles"`` the normal
+  of the planes in which the marker centres travel (smallest eigenvector of the pooled,
+  per-marker centred scatter of the centres); both are reported (on the real turntable they
+  differ by 2.6 deg, the rotation axis is the one within 0.6 deg of the table normal and stacks
+  the markers slightly better); the sign is set so that the table turns by positive angles
+  (right-handed about the axis) as the step number grows;
 - the axis point: one least-squares circle centre shared by all markers (one radius each) in
   the plane perpendicular to the axis, placed at the markers' mean height on the axis;
 - the angle per step: a linear fit of the markers' in-plane orientation angles against the step
@@ -78,6 +83,8 @@ class TurntableFit:
         tilt_deg: angle between ``axis_dir`` and ``table_normal``, degrees.
         radii: marker id -> radius of its centre circle (the unit of the marker length).
         circle_rms: RMS of the centres about their circles.
+        closure_rms: RMS distance of each marker's centres, moved into the common frame by the
+            fitted transforms, from their mean: how well the fit would stack the scan lines.
         n_frames: frames with at least one marker.
         n_observations: marker poses used.
     """
@@ -96,6 +103,7 @@ class TurntableFit:
     tilt_deg: float
     radii: Mapping[int, float]
     circle_rms: float
+    closure_rms: float
     n_frames: int
     n_observations: int
 
@@ -279,6 +287,88 @@ def marker_poses(
     return out
 
 
+def _mean_rotation(rots: Sequence[np.ndarray]) -> np.ndarray:
+    U, _, Vt = np.linalg.svd(np.sum(rots, axis=0))
+    R = U @ Vt
+    if np.linalg.det(R) < 0:
+        U[:, -1] *= -1
+        R = U @ Vt
+    return np.asarray(R)
+
+
+def table_poses(
+    images: Sequence[Any],
+    camera: Camera,
+    marker_length: float,
+    dictionary: str = "auto",
+    *,
+    min_covisible: int = 3,
+) -> list[dict[int, RigidTransform]]:
+    """Per image, one pose of the whole table (all its markers as one rigid board): ``{0: pose}``.
+
+    The markers' layout on the table is learned from the frames: the most often seen marker is
+    the table origin, each other marker's pose relative to it is the mean (rotation: chordal
+    mean, translation: median) over the frames that show both (at least ``min_covisible``;
+    markers seen with it less often are left out). Each frame's table pose is then one
+    ``cv2.solvePnP`` over the corners of all its layout markers (iterative, started from the
+    best single-marker pose), much steadier than one small marker alone. Frames without a
+    layout marker get an empty dict.
+    """
+    if dictionary == "auto":
+        dictionary = find_aruco_dictionary(images)
+    single = marker_poses(images, camera, marker_length, dictionary)
+    seen: dict[int, int] = {}
+    for frame in single:
+        for mid in frame:
+            seen[mid] = seen.get(mid, 0) + 1
+    if not seen:
+        raise DegenerateGeometryError(f"no ArUco marker ({dictionary}) found in the images")
+    ref = max(seen, key=lambda m: (seen[m], -m))
+    layout: dict[int, RigidTransform] = {ref: RigidTransform.identity()}
+    for mid in seen:
+        if mid == ref:
+            continue
+        rel = [fr[ref].inverse() @ fr[mid] for fr in single if ref in fr and mid in fr]
+        if len(rel) < min_covisible:
+            continue
+        R = _mean_rotation([r.R for r in rel])
+        t = np.median(np.array([r.t for r in rel]), axis=0)
+        layout[mid] = RigidTransform(R, t)
+    h = float(marker_length) / 2.0
+    corners_m = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], dtype=np.float64)
+    K = np.asarray(camera.K, dtype=np.float64)
+    out: list[dict[int, RigidTransform]] = []
+    for image, frame in zip(images, single, strict=True):
+        found = detect_markers(image, dictionary)
+        ids = [m for m in found if m in layout]
+        if not ids:
+            out.append({})
+            continue
+        obj = np.concatenate([layout[m].apply(corners_m) for m in ids])
+        img = np.concatenate([camera.undistort_points(found[m]) for m in ids])
+        start = next((frame[m] @ layout[m].inverse() for m in ids if m in frame), None)
+        if start is None:
+            out.append({})
+            continue
+        rvec0, _ = cv2.Rodrigues(start.R)
+        ok, rvec, tvec = cv2.solvePnP(
+            obj,
+            img,
+            K,
+            None,
+            rvec0.copy(),
+            start.t.reshape(3, 1).copy(),
+            True,
+            flags=cv2.SOLVEPNP_ITERATIVE,
+        )
+        if not ok:
+            out.append({})
+            continue
+        rot, _ = cv2.Rodrigues(rvec)
+        out.append({0: RigidTransform(np.asarray(rot), np.asarray(tvec).ravel())})
+    return out
+
+
 # --------------------------------------------------------------------------- fitting
 
 
@@ -292,7 +382,7 @@ def fit_turntable(
     poses: Sequence[Mapping[int, Any]],
     steps: Any | None = None,
     *,
-    method: str = "circles",
+    method: str = "rotations",
 ) -> TurntableFit:
     """Fit the turntable axis and angle per step to marker poses of the turning table.
 
@@ -300,7 +390,7 @@ def fit_turntable(
         poses: per frame, marker id -> marker-to-camera pose (:class:`RigidTransform` or a
             (4, 4) matrix), as :func:`marker_poses` gives.
         steps: motor step number of each frame (default 0, 1, 2, ...).
-        method: ``"circles"`` or ``"rotations"``: which axis direction estimate to use.
+        method: ``"rotations"`` or ``"circles"``: which axis direction estimate to use.
 
     Raises:
         ValidationError: bad arguments, or fewer than 3 marker poses.
@@ -446,6 +536,15 @@ def fit_turntable(
     circle_rms = float(np.sqrt(np.mean((dist - radius[j_a]) ** 2)))
     height = float(np.mean(P @ axis))
     point = centre[0] * u + centre[1] * v + height * axis
+    # closure: each marker's centres moved into the common frame should coincide
+    T = turntable_transforms(point, axis, s_a * math.degrees(rate))
+    back = np.einsum("nij,nj->ni", T[:, :3, :3], P) + T[:, :3, 3]
+    spread = np.zeros(P.shape[0])
+    for j in range(len(ids)):
+        m = j_a == j
+        if m.any():
+            spread[m] = np.linalg.norm(back[m] - back[m].mean(axis=0), axis=1)
+    closure_rms = float(np.sqrt(np.mean(spread**2)))
     normals = np.array([R[:, 2] for mid in ids for (_, R, _) in obs[mid]])[keep]
     normals[normals @ axis < 0] *= -1
     tn = normals.mean(axis=0)
@@ -466,6 +565,7 @@ def fit_turntable(
         tilt_deg=tilt,
         radii={mid: float(radius[j]) for j, mid in enumerate(ids) if seen[j]},
         circle_rms=circle_rms,
+        closure_rms=closure_rms,
         n_frames=frames,
         n_observations=int(keep.sum()),
     )
@@ -478,10 +578,15 @@ def calibrate_turntable(
     marker_length: float,
     steps: Any | None = None,
     dictionary: str = "auto",
-    method: str = "circles",
+    method: str = "rotations",
+    board: bool = True,
 ) -> TurntableFit:
-    """Detect the table's ArUco markers in ``images`` and fit the turntable
-    (:func:`marker_poses`, then :func:`fit_turntable`)."""
-    return fit_turntable(
-        marker_poses(images, camera, marker_length, dictionary), steps, method=method
-    )
+    """Detect the table's ArUco markers in ``images`` and fit the turntable.
+
+    ``board=True``: one pose per frame from all markers (:func:`table_poses`); ``False``: each
+    marker on its own (:func:`marker_poses`). Then :func:`fit_turntable`. The axis point comes
+    out in the unit of ``marker_length`` (the printed marker side).
+    """
+    find = table_poses if board else marker_poses
+    poses = find(images, camera, marker_length, dictionary)
+    return fit_turntable(poses, steps, method=method)
