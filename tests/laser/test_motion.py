@@ -19,6 +19,7 @@ from meshwright.laser.motion import (
     linear_transforms,
     marker_poses,
     table_poses,
+    table_scale,
     turntable_transforms,
 )
 
@@ -105,6 +106,29 @@ def test_fit_then_assemble_round_trip() -> None:
     lines = [(obj - AXIS_POINT) @ _rot(AXIS_DIR, s * 1.125).T + AXIS_POINT for s in steps]
     pts, _ = assemble(lines, fit.transforms())
     np.testing.assert_allclose(pts, np.tile(obj, (steps.size, 1)), atol=1e-6)
+
+
+def test_table_scale_from_points_on_the_table() -> None:
+    steps = np.arange(0, 100, 5)
+    true = fit_turntable(_table_poses(steps, 1.125), steps)
+    wrong = fit_turntable(
+        [
+            {k: RigidTransform(p.R, p.t * 0.8) for k, p in f.items()}
+            for f in _table_poses(steps, 1.125)
+        ],
+        steps,
+    )
+    u = np.cross(AXIS_DIR, [1.0, 0.0, 0.0])
+    v = np.cross(AXIS_DIR, u)
+    rng = np.random.default_rng(4)
+    on_table = AXIS_POINT + rng.uniform(-90, 90, (200, 1)) * u + rng.uniform(-90, 90, (200, 1)) * v
+    above = AXIS_POINT + 150 * AXIS_DIR + rng.normal(size=(100, 3))
+    factor = table_scale(wrong, np.vstack([on_table, above]))
+    assert factor == pytest.approx(1.25, rel=1e-6)
+    fixed = wrong.scaled(factor)
+    np.testing.assert_allclose(fixed.axis_point, true.axis_point, atol=1e-6)
+    with pytest.raises(DegenerateGeometryError, match="near one plane parallel to the table"):
+        table_scale(wrong, above[:2])
 
 
 def test_bad_input() -> None:

@@ -32,14 +32,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cv2
 import numpy as np
 
 from meshwright.core.camera import Camera
-from meshwright.core.errors import DegenerateGeometryError, ValidationError
+from meshwright.core.errors import DegenerateGeometryError, TooFewPointsError, ValidationError
 from meshwright.core.transform import RigidTransform
 
 ARUCO_DICTIONARIES = (
@@ -106,6 +106,20 @@ class TurntableFit:
     closure_rms: float
     n_frames: int
     n_observations: int
+
+    def scaled(self, factor: float) -> TurntableFit:
+        """The same fit with all lengths (axis point, radii, RMS) times ``factor``: the marker
+        length was wrong by that factor (poses from a pinhole camera scale about its centre)."""
+        f = float(factor)
+        if not (math.isfinite(f) and f > 0):
+            raise ValidationError(f"`factor` must be > 0, got {factor!r}")
+        return replace(
+            self,
+            axis_point=self.axis_point * f,
+            radii={k: v * f for k, v in self.radii.items()},
+            circle_rms=self.circle_rms * f,
+            closure_rms=self.closure_rms * f,
+        )
 
     def transforms(
         self, steps: Any | None = None, *, nominal_deg: float | None = None
@@ -199,6 +213,39 @@ def assemble(lines: Sequence[Any], transforms: Any) -> tuple[np.ndarray, np.ndar
     if not pts:
         return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
     return np.concatenate(pts), np.concatenate(idx)
+
+
+def table_scale(fit: TurntableFit, points: Any, *, tolerance: float = 0.02) -> float:
+    """The factor that puts ``fit`` into the unit of metric ``points`` on the table top.
+
+    The table plane is ``n . x = n . axis_point`` (n = the table normal); with a wrong marker
+    length every fitted length is off by one factor, as is that plane's distance from the
+    camera. ``points`` (camera frame, e.g. laser points triangulated where the line crosses the
+    table) give the true distance: the ratios ``n . x / (n . axis_point)`` of the points on the
+    table top agree, those of the object and the background spread. The factor is the median
+    of the ratios within ``tolerance`` (relative) of the densest ratio (a histogram of
+    log-ratios between 1/8 and 8). Use ``fit.scaled(table_scale(fit, points))``.
+    """
+    x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    x = x[np.all(np.isfinite(x), axis=1)]
+    c0 = float(fit.table_normal @ fit.axis_point)
+    if abs(c0) < 1e-12:
+        raise DegenerateGeometryError("the table plane passes through the camera centre")
+    r = x @ fit.table_normal / c0
+    lr = np.log(r[(r > 0.125) & (r < 8.0)])
+    if lr.size >= 3:
+        h, edges = np.histogram(
+            lr, bins=np.arange(-math.log(8), math.log(8) + tolerance, tolerance)
+        )
+        k = int(np.argmax(h))
+        peak = 0.5 * (edges[k] + edges[k + 1])
+        lr = lr[np.abs(lr - peak) <= tolerance]
+    if lr.size < 3:
+        raise TooFewPointsError(
+            f"{lr.size} of {x.shape[0]} points lie near one plane parallel to the table: "
+            "give points on the table top"
+        )
+    return float(np.exp(np.median(lr)))
 
 
 # --------------------------------------------------------------------------- markers
