@@ -1,5 +1,14 @@
-"""Laser line scanner (seed 004): stripe extraction, laser plane calibration, triangulation."""
+"""Laser line scanner (seed 004): stripe extraction, laser plane calibration, triangulation,
+scanner motion (turntable, linear) and assembly of the scan lines."""
 
+from meshwright.laser.motion import (
+    TurntableFit,
+    assemble,
+    calibrate_turntable,
+    fit_turntable,
+    linear_transforms,
+    turntable_transforms,
+)
 from meshwright.laser.plane import (
     LaserPlaneFit,
     ViewResidual,
@@ -12,9 +21,15 @@ from meshwright.laser.triangulate import triangulate_stripes
 __all__ = [
     "LaserPlaneFit",
     "StripePoints",
+    "TurntableFit",
     "ViewResidual",
+    "assemble",
     "calibrate_laser_plane",
+    "calibrate_turntable",
     "extract_stripes",
     "fit_laser_plane",
+    "fit_turntable",
+    "linear_transforms",
     "triangulate_stripes",
+    "turntable_transforms",
 ]
