@@ -14,6 +14,10 @@ normals with circumcentre rays, fitted heights, 3 mm grid
 | 375 mm | 0.003 mm  | 6.0 mm (Sd 9.2)  | 0.03 mm (Sd 1.3) |
 | 500 mm | 0.014 mm  | 10.5 mm (Sd 6.2) | 0.15 mm (Sd 2.4) |
 
+Over all 11 distances of the seed's Table 1 (250 to 500 mm, 25 mm steps, one scan each):
+least squares 0.000 to 0.016 mm, the seed's estimate 1.05 to 10.7 mm (Sd 6 to 12 mm, ~448
+nodes); after Savitzky-Golay smoothing of the scan lines the seed's estimate is 0.19 mm off at
+250 mm, 0.40 mm at 375 mm, 4.4 mm at 500 mm (after the causal LMS: 1.95, 3.26, 6.41 mm).
 Without noise the seed's centroid rays give 17.50 mm (0.55 mm low: the sheared triangles near
 the rim) and circumcentre rays the exact radius. The least-squares fit meets the <= 0.1 mm goal
 at every distance; the seed's estimate does not.
