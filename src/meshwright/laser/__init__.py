@@ -1,6 +1,7 @@
 """Laser line scanner (seed 004): stripe extraction, laser plane calibration, triangulation,
-scanner motion (turntable, linear) and assembly of the scan lines."""
+scanner motion (turntable, linear), assembly and filtering of the scan lines."""
 
+from meshwright.laser.filtering import bilateral_smooth, lms_filter, savgol_smooth
 from meshwright.laser.motion import (
     TurntableFit,
     assemble,
@@ -24,12 +25,15 @@ __all__ = [
     "TurntableFit",
     "ViewResidual",
     "assemble",
+    "bilateral_smooth",
     "calibrate_laser_plane",
     "calibrate_turntable",
     "extract_stripes",
     "fit_laser_plane",
     "fit_turntable",
     "linear_transforms",
+    "lms_filter",
+    "savgol_smooth",
     "triangulate_stripes",
     "turntable_transforms",
 ]
