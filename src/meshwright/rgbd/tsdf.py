@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from meshwright.core.checks import check_positive
 from meshwright.core.errors import ValidationError
 from meshwright.core.mesh import Mesh
 from meshwright.core.pointcloud import PointCloud
@@ -143,8 +144,8 @@ class TSDFVolume:
         block: int = 8,
         max_depth: float = 4.0,
     ) -> None:
-        self.voxel = _positive(voxel, "voxel")
-        self.trunc = 5.0 * self.voxel if trunc is None else _positive(trunc, "trunc")
+        self.voxel = check_positive(voxel, "voxel")
+        self.trunc = 5.0 * self.voxel if trunc is None else check_positive(trunc, "trunc")
         if self.trunc < self.voxel:
             raise ValidationError(
                 f"`trunc` ({self.trunc:g}) must be at least one voxel ({self.voxel:g})"
@@ -157,7 +158,7 @@ class TSDFVolume:
             raise ValidationError(f"`block` must be one of 2, 4, 8, 16, 32 voxels, got {block!r}")
         self.block = int(block)
         self._shift = self.block.bit_length() - 1
-        self.max_depth = _positive(max_depth, "max_depth")
+        self.max_depth = check_positive(max_depth, "max_depth")
         self.color = bool(color)
         self.n_frames = 0
         b3 = self.block**3
@@ -401,16 +402,6 @@ class TSDFVolume:
             self._color if not self.color else self._color[: max(n, 1)],
             self._coords[:n],
         )
-
-
-def _positive(value: Any, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValidationError(f"`{name}` must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise ValidationError(f"`{name}` must be a finite number > 0, got {value!r}")
-    return v
 
 
 def _grown(a: np.ndarray, n: int, fill: float | int) -> np.ndarray:
