@@ -43,7 +43,9 @@ def test_tracked_orbit_against_the_truth(orbit, tmp_path: Path) -> None:
     surf = m["surface_accuracy"]["model_to_truth"]
     assert _value(surf["median"]) < 3.0 and _value(surf["p95"]) < 12.0  # mm
     assert m["surface_accuracy"]["truth_covered_share"] > 0.3
-    assert m["checks"]["passed"]
+    assert m["checks"]["passed"] and m["status"] == "ok" and m["failures"] == []
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["status"] == "ok" and saved["tracking"]["frames_failed"] == 0
     # outputs: the trajectory reads back, one line per placed frame, the mesh is coloured
     back = read_matrix_lines(tmp_path / "trajectory.txt")
     assert back.frame_ids.tolist() == list(range(len(source)))

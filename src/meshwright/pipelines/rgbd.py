@@ -453,6 +453,8 @@ def run_rgbd(
                 metrics["surface_accuracy"], error = rep.surface_accuracy(mesh, truth)
         checks = result_checks(metrics, config, n_loop)
         metrics["checks"] = checks
+        metrics["status"] = "ok" if checks["passed"] else "failed"
+        metrics["failures"] = list(checks["reasons"])
         for reason in checks["reasons"]:
             run.add_warning(f"check failed: {reason}")
         if failed:
