@@ -152,6 +152,9 @@ def test_command_on_a_7scenes_folder_and_bad_input(
     # a wrong depth scale: the median depth is implausible
     code, _, err = run(capsys, "rgbd", folder, "--out", tmp_path / "x", "--depth-scale", "1")
     assert code == 2 and "depth scale" in err and not (tmp_path / "x").exists()
+    # no frame holds depth in range: exit 2, and the run folder is not left behind
+    code, _, err = run(capsys, "rgbd", folder, "--out", tmp_path / "z", "--max-depth", "0.3")
+    assert code == 2 and "no frame could be placed" in err and not (tmp_path / "z").exists()
     # a folder in no known layout
     (tmp_path / "empty").mkdir()
     (tmp_path / "empty" / "notes.txt").write_text("hello")

@@ -5,13 +5,14 @@ Parses options and calls :func:`meshwright.pipelines.rgbd.run_rgbd`; no algorith
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from meshwright.cli import common
-from meshwright.core.errors import ConfigError
+from meshwright.core.errors import ConfigError, MeshwrightError
 
 _HELP = """RGB-D frames to a tracked, fused, coloured model: depth filtering, camera tracking
 (frame-to-model ICP against the raycast of the fused volume, with a photometric term),
@@ -151,7 +152,13 @@ def rgbd_command(
     reference = source.poses if poses is None else None
     if poses == "folder" and source.poses is None:
         raise ConfigError("--poses folder: the folder holds no poses")
-    result = run_rgbd(cfg, source, out, reference=reference)
+    existed = out.exists()
+    try:
+        result = run_rgbd(cfg, source, out, reference=reference)
+    except MeshwrightError:
+        if not existed:  # nothing usable came of it (no frame placed): leave nothing behind
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     for reason in result.metrics["checks"]["reasons"]:
         common.check_failed(reason)
     tr = result.metrics["tracking"]
